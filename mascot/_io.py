@@ -1,0 +1,274 @@
+"""Writing and reading a run's output folder.
+
+An output folder holds ``trajectory.nc`` (the simulation Dataset, netCDF4), ``metrics.json``
+(strict JSON; ``null`` stands for a non-finite number), ``scenario.toml`` (the scenario text as
+given) and one ``<name>.png`` per figure. It is written atomically: everything goes into a
+temporary folder beside the destination, which is moved into place only once complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from matplotlib.figure import Figure
+
+from ._errors import MascotError
+
+__all__ = ["OutputDirError", "check_output_dir", "read_results", "write_results"]
+
+TRAJECTORY = "trajectory.nc"
+METRICS = "metrics.json"
+SCENARIO = "scenario.toml"
+_COMPRESSION = {"zlib": True, "complevel": 4}
+_FIGURE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+class OutputDirError(MascotError):
+    """The output folder cannot be written (it exists and is not empty, or is not a folder)."""
+
+
+def _target(out: str | os.PathLike[str]) -> Path:
+    if not isinstance(out, str | os.PathLike):
+        raise OutputDirError(f"out must be a path (str or os.PathLike), got {out!r}.")
+    path = Path(out).expanduser()
+    if str(path) in ("", "."):
+        raise OutputDirError(f"out must name a folder to create, got {str(out)!r}.")
+    # A symlink to a folder is followed: the real folder is the one replaced.
+    return path.resolve() if path.is_symlink() else path.absolute()
+
+
+def check_output_dir(out: str | os.PathLike[str], *, force: bool) -> Path:
+    """Check that `out` can receive results, before any work is done.
+
+    Valid: `out` does not exist, is an empty folder, or is a non-empty folder and `force` is
+    true. Returns the absolute path. Raises `OutputDirError` otherwise.
+    """
+    path = _target(out)
+    if path.exists():
+        if not path.is_dir():
+            raise OutputDirError(
+                f"out={str(path)!r} exists and is not a folder; give a folder path that does "
+                "not exist yet, an empty folder, or remove the file."
+            )
+        if not force and any(path.iterdir()):
+            raise OutputDirError(
+                f"out={str(path)!r} is a folder that is not empty; choose a new or empty "
+                "folder, or pass force=True (--force) to replace its content."
+            )
+    elif not path.parent.is_dir() and path.parent.exists():
+        raise OutputDirError(
+            f"out={str(path)!r}: its parent {str(path.parent)!r} exists and is not a folder."
+        )
+    return path
+
+
+def _attr_value(value: Any) -> Any:
+    """One attribute value in a form netCDF4 stores; `None` means "drop it"."""
+    if value is None:
+        return None
+    if isinstance(value, bool | np.bool_):
+        return int(value)
+    if isinstance(value, str | bytes | int | float | np.number):
+        return value.item() if isinstance(value, np.generic) else value
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if isinstance(value, Mapping):
+        return json.dumps(_jsonable(value, "attrs", []), allow_nan=False)
+    if isinstance(value, list | tuple | np.ndarray):
+        array = np.asarray(value)
+        if array.dtype == bool:
+            return array.astype(np.int8)
+        if array.dtype.kind in "iuf" and array.ndim == 1:
+            return array
+        if array.dtype.kind == "U" and array.ndim == 1:
+            return [str(s) for s in array]
+        return json.dumps(_jsonable(value, "attrs", []), allow_nan=False)
+    return str(value)
+
+
+def _netcdf_attrs(attrs: Mapping[str, Any]) -> dict[str, Any]:
+    safe = {}
+    for key, value in attrs.items():
+        converted = _attr_value(value)
+        if converted is not None:
+            safe[str(key)] = converted
+    return safe
+
+
+def _jsonable(value: Any, where: str, replaced: list[str]) -> Any:
+    """Convert `value` to strict JSON types; non-finite floats become None (noted in
+    `replaced` by their key path)."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        if math.isfinite(value):
+            return float(value)
+        replaced.append(where)
+        return None
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v, f"{where}.{k}", replaced) for k, v in value.items()}
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        return _jsonable(value.item(), where, replaced)
+    if isinstance(value, list | tuple | np.ndarray):
+        return [_jsonable(v, f"{where}[{i}]", replaced) for i, v in enumerate(value)]
+    raise MascotError(
+        f"metrics[{where!r}] has type {type(value).__name__} ({value!r}); valid metric values "
+        "are numbers, strings, booleans, None, sequences, arrays and mappings of these."
+    )
+
+
+def _metrics_text(metrics: Mapping[str, Any], complete: bool) -> str:
+    if not isinstance(metrics, Mapping):
+        raise MascotError(f"metrics must be a mapping, got {type(metrics).__name__}.")
+    replaced: list[str] = []
+    content = {str(k): _jsonable(v, str(k), replaced) for k, v in metrics.items()}
+    content["complete"] = complete
+    # JSON has no NaN or infinity: each such number is written as null and its key path listed.
+    content["non_finite_replaced"] = replaced
+    return json.dumps(content, indent=2, allow_nan=False) + "\n"
+
+
+def _write_dataset(dataset: xr.Dataset, path: Path, complete: bool) -> None:
+    ds = dataset.copy(deep=False).drop_encoding()
+    ds.attrs = _netcdf_attrs({**dataset.attrs, "complete": int(complete)})
+    for name in ds.variables:
+        ds[name].attrs = _netcdf_attrs(ds[name].attrs)
+    encoding = {
+        name: dict(_COMPRESSION) for name, v in ds.data_vars.items() if v.dtype.kind in "biuf"
+    }
+    ds.to_netcdf(path, engine="netcdf4", format="NETCDF4", encoding=encoding)
+
+
+def _fsync(path: Path) -> None:
+    if os.name != "posix":
+        return
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _move_into_place(tmp: Path, path: Path, parent: Path) -> None:
+    if not path.exists():
+        os.rename(tmp, path)
+        return
+    if not any(path.iterdir()):
+        try:
+            os.replace(tmp, path)  # POSIX replaces an empty folder atomically
+        except OSError:
+            path.rmdir()
+            os.rename(tmp, path)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=parent))
+    old.rmdir()
+    os.rename(path, old)
+    try:
+        os.rename(tmp, path)
+    except BaseException:
+        os.rename(old, path)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def write_results(
+    out: str | os.PathLike[str],
+    *,
+    dataset: xr.Dataset,
+    metrics: Mapping[str, Any],
+    scenario_text: str,
+    figures: Mapping[str, Figure] | None = None,
+    force: bool = False,
+    complete: bool = True,
+) -> Path:
+    """Write a run's results into the folder `out`, atomically.
+
+    **Arguments:**
+
+    - `out`: the folder to create. It may not exist, or be empty; a non-empty folder is refused
+        unless `force`, in which case its content is replaced.
+    - `dataset`: the simulation result, written to `trajectory.nc`.
+    - `metrics`: summary numbers, written to `metrics.json`. Non-finite floats become `null` and
+        their key paths are listed under `"non_finite_replaced"`.
+    - `scenario_text`: the scenario TOML, written verbatim to `scenario.toml`.
+    - `figures`: `{name: Figure}`, each saved as `<name>.png`.
+    - `force`: replace a non-empty `out`.
+    - `complete`: false for partial results of a diverged run; recorded as `complete` in
+        `metrics.json` and in the dataset attributes.
+
+    **Returns:** the absolute path of `out`. If anything fails (or is interrupted) the
+    previous content of `out` is left untouched and no temporary folder remains.
+    """
+    if not isinstance(dataset, xr.Dataset):
+        raise MascotError(f"dataset must be an xarray.Dataset, got {type(dataset).__name__}.")
+    if not isinstance(scenario_text, str):
+        raise MascotError(f"scenario_text must be a str, got {type(scenario_text).__name__}.")
+    figures = {} if figures is None else dict(figures)
+    for name, fig in figures.items():
+        if not isinstance(name, str) or not _FIGURE_NAME.fullmatch(name):
+            raise MascotError(
+                f"figures key {name!r} is not a valid file stem; use letters, digits, '_', "
+                "'-' and '.', not starting with '.' or '-'."
+            )
+        if not isinstance(fig, Figure):
+            raise MascotError(f"figures[{name!r}] must be a matplotlib Figure, got {fig!r}.")
+    complete = bool(complete)
+    text = _metrics_text(metrics, complete)
+    path = check_output_dir(out, force=force)
+    parent = path.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=parent))
+    try:
+        _write_dataset(dataset, tmp / TRAJECTORY, complete)
+        (tmp / METRICS).write_text(text, encoding="utf-8")
+        (tmp / SCENARIO).write_text(scenario_text, encoding="utf-8")
+        for name, fig in figures.items():
+            fig.savefig(tmp / f"{name}.png", dpi=120, bbox_inches="tight")
+        for file in tmp.iterdir():
+            _fsync(file)
+        _fsync(tmp)
+        try:
+            _move_into_place(tmp, path, parent)
+        except OSError as error:
+            raise OutputDirError(
+                f"could not move the results into out={str(path)!r} (did something else "
+                f"write there meanwhile?): {error}"
+            ) from error
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _fsync(parent)
+    return path
+
+
+def read_results(out: str | os.PathLike[str]) -> tuple[xr.Dataset, dict[str, Any]]:
+    """Load `(dataset, metrics)` from a folder written by `write_results`.
+
+    The dataset is loaded into memory and its file closed. Times stay float seconds.
+    """
+    path = _target(out)
+    missing = [f for f in (TRAJECTORY, METRICS) if not (path / f).is_file()]
+    if missing:
+        raise OutputDirError(
+            f"out={str(path)!r} is not a results folder: missing {', '.join(missing)}; "
+            "expected a folder written by write_results."
+        )
+    dataset = xr.load_dataset(path / TRAJECTORY, engine="netcdf4", decode_timedelta=False)
+    metrics = json.loads((path / METRICS).read_text(encoding="utf-8"))
+    return dataset, metrics

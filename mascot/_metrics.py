@@ -1,0 +1,81 @@
+"""Consensus metrics of a simulation (the paper's objectives (i) and (ii), Theorem 1)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._errors import MascotError
+from ._result import SimulationResult
+
+
+def settling_time(ts: np.ndarray, spread: np.ndarray, band: float) -> float | None:
+    """The first time after which ``spread`` stays below ``band`` up to the end of the grid;
+    ``None`` when it never settles (or ends above the band)."""
+    above = np.flatnonzero(~(spread < band))
+    if above.size == 0:
+        return float(ts[0])
+    last = int(above[-1])
+    if last == ts.size - 1:
+        return None
+    return float(ts[last + 1])
+
+
+def metrics(
+    result: SimulationResult,
+    *,
+    band: float | None = None,
+    rel_band: float = 0.01,
+    dataset=None,
+) -> dict[str, Any]:
+    """Summary numbers of a run.
+
+    - ``spread``: ``max_ij |y_i - y_j|`` initially and finally; ``settling_time``: the time after
+      which the spread stays below ``band`` (default ``rel_band`` = 1% of the initial spread);
+    - ``peak_abs_u`` (per agent), ``peak_abs_x`` (per agent and step): over every accepted step;
+    - ``final_abs_z`` (per agent and step) and ``all_finite`` over every saved signal;
+    - in case C2, ``final_distance_to_root_gamma``: ``|y_i(t1) - gamma_root|`` per agent.
+
+    ``dataset`` (``result.to_xarray()``) may be passed to avoid computing it twice.
+    """
+    if not (0 < rel_band < 1):
+        raise MascotError(f"rel_band must lie in (0, 1), got {rel_band!r}")
+    ts, spread = result.ts, result.spread
+    if ts.size == 0:
+        raise MascotError("the result holds no output times; nothing to measure")
+    initial = float(spread[0])
+    band = rel_band * initial if band is None else float(band)
+    ds = result.to_xarray() if dataset is None else dataset
+    finite = all(bool(np.all(np.isfinite(w))) for w in result.states) and all(
+        bool(np.all(np.isfinite(ds[v].values))) for v in ("z", "alpha", "u")
+    )
+    out: dict[str, Any] = {
+        "complete": result.complete,
+        "message": result.message,
+        "t_final": result.t_final,
+        "spread_initial": initial,
+        "spread_final": float(spread[-1]),
+        "spread_reduction": initial / float(spread[-1]) if spread[-1] > 0 else None,
+        "settling_band": band,
+        "settling_time": settling_time(ts, spread, band),
+        "peak_abs_u": result.peak_u.tolist(),
+        "peak_abs_u_max": float(np.max(result.peak_u)),
+        "peak_abs_x": result.peak_x.tolist(),
+        "peak_abs_x_max_per_step": np.max(result.peak_x, axis=0).tolist(),
+        "final_abs_z": np.abs(ds["z"].values[-1]).tolist(),
+        "all_finite": finite,
+        "case": result.network.topology.case,
+        "gamma": result.gammas.tolist(),
+        "solver": dict(result.stats),
+    }
+    roots = result.network.topology.roots
+    if len(roots) == 1:
+        root = roots[0]
+        gamma = float(result.gammas[root - 1])
+        out["root"] = root
+        out["root_gamma"] = gamma
+        out["final_distance_to_root_gamma"] = np.abs(result.y[-1] - gamma).tolist()
+    if result.diverged:
+        out["diverged"] = dict(result.diverged)
+    return out

@@ -1,0 +1,258 @@
+"""A network: the communication graph, one agent per node, the controller design and the
+reference generator. :class:`Network` validates the combination once; :class:`ClosedLoop` is
+its vectorised closed-loop vector field."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._agent import Agent, check_same_order
+from ._design._backstepping import AgentConstants, BacksteppingDesign, ControlSignals, control
+from ._design._layout import StateLayout
+from ._errors import DesignError, ModelError, TopologyError
+from ._graph import Topology
+from ._reference import ReferenceGenerator
+
+_PROBES = 7
+
+
+class Network(eqx.Module):
+    """``n`` agents on ``topology`` (agent ``i`` is node ``i``), all controlled by ``design``
+    with reference generator ``reference`` (eq. (2)).
+
+    Construction checks: one order ``m`` for all agents; the spanning-tree condition of
+    Theorem 1; ``lambda`` of order ``m``; known-gain steps carry no regressor."""
+
+    topology: Topology
+    agents: tuple[Agent, ...]
+    design: BacksteppingDesign
+    reference: ReferenceGenerator
+
+    def __init__(
+        self,
+        topology: Topology,
+        agents: Sequence[Agent],
+        design: BacksteppingDesign,
+        reference: ReferenceGenerator,
+    ):
+        if not isinstance(topology, Topology):
+            raise TopologyError(f"topology must be a Topology, got {type(topology).__name__}")
+        agents = tuple(agents)
+        m = check_same_order(agents)
+        if len(agents) != topology.n:
+            raise ModelError(
+                f"{len(agents)} agents given but the topology has n = {topology.n} agents"
+            )
+        topology.check_spanning_tree()
+        if not isinstance(design, BacksteppingDesign):
+            raise DesignError(f"design must be a BacksteppingDesign, got {type(design).__name__}")
+        if not isinstance(reference, ReferenceGenerator):
+            raise DesignError(
+                f"reference must be a ReferenceGenerator, got {type(reference).__name__}"
+            )
+        design.per_step(m)
+        if reference.order != m:
+            raise DesignError(
+                f"lambda has {reference.order} entries per agent; the agents have order m = {m}"
+            )
+        reference.lambdas(topology.n)
+        _check_known_steps(design, agents)
+        self.topology, self.agents, self.design, self.reference = (
+            topology,
+            agents,
+            design,
+            reference,
+        )
+
+    @property
+    def n(self) -> int:
+        return self.topology.n
+
+    @property
+    def m(self) -> int:
+        return self.agents[0].order
+
+    def layout(self, i: int) -> StateLayout:
+        """State layout of agent ``i`` (1-based)."""
+        agent = self.agents[i - 1]
+        return self.design.layout(agent.order, agent.dim)
+
+    def gammas(self, y0: Float[np.ndarray, " n"]) -> np.ndarray:
+        """``gamma_i`` of eq. (2); ``y0`` (initial outputs) fixes a root's default constant."""
+        return self.reference.gammas(self.topology.in_degree, y0)
+
+
+def _check_known_steps(design: BacksteppingDesign, agents: tuple[Agent, ...]) -> None:
+    r = len(design.known_gains)
+    probes = np.random.default_rng(0).normal(scale=2.0, size=(_PROBES, agents[0].order))
+    for i, agent in enumerate(agents, start=1):
+        for l in range(1, r + 1):
+            values = np.asarray(jax.vmap(lambda x, l=l, a=agent: a.regressor(l, x[:l]))(probes))
+            if np.any(values != 0):
+                raise DesignError(
+                    f"known_gains makes step {l} a known-gain step, which carries no uncertainty,"
+                    f" but agent {i} has a nonzero regressor phi_{l}; use an adaptive step"
+                )
+
+
+class _Group(eqx.Module):
+    """Agents that share one structure (same regressor functions and dimensions), stacked."""
+
+    index: np.ndarray
+    agents: Agent
+    const: AgentConstants
+    layout: StateLayout = eqx.field(static=True)
+
+
+def _structure_key(agent: Agent):
+    leaves, treedef = jax.tree_util.tree_flatten(agent)
+    return treedef, tuple(jnp.shape(leaf) for leaf in leaves)
+
+
+def _stack(items):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
+
+
+class ClosedLoop(eqx.Module):
+    """The closed-loop vector field of a network. The state is a tuple with one array of shape
+    ``(n_g, W_g)`` per group of agents that share a structure (see :class:`StateLayout`)."""
+
+    design: BacksteppingDesign
+    groups: tuple[_Group, ...]
+    n: int = eqx.field(static=True)
+    senders: Array
+    receivers: Array
+    weights: Array
+
+    def __init__(self, network: Network, gammas: np.ndarray):
+        n, m = network.n, network.m
+        per = network.design.per_step(m)
+        lam = network.reference.lambdas(n)
+        root = network.topology.in_degree == 0
+        keys: dict = {}
+        for i, agent in enumerate(network.agents):
+            keys.setdefault(_structure_key(agent), []).append(i)
+        groups = []
+        for members in keys.values():
+            idx = np.asarray(members)
+            const = AgentConstants(
+                c=jnp.asarray(np.tile(per["c"], (idx.size, 1))),
+                mu=jnp.asarray(np.tile(per["mu"], (idx.size, 1))),
+                rho=jnp.asarray(np.tile(per["rho"], (idx.size, 1))),
+                lam=jnp.asarray(lam[idx]),
+                gamma=jnp.asarray(np.asarray(gammas, float)[idx]),
+                is_root=jnp.asarray(root[idx].astype(float)),
+            )
+            first = network.agents[members[0]]
+            groups.append(
+                _Group(
+                    index=idx,
+                    agents=_stack([network.agents[i] for i in members]),
+                    const=const,
+                    layout=network.design.layout(m, first.dim),
+                )
+            )
+        self.design = network.design
+        self.groups = tuple(groups)
+        self.n = n
+        topo = network.topology
+        self.senders = jnp.asarray(topo.senders)
+        self.receivers = jnp.asarray(topo.receivers)
+        self.weights = jnp.asarray(topo.weights)
+
+    @property
+    def layouts(self) -> tuple[StateLayout, ...]:
+        return tuple(g.layout for g in self.groups)
+
+    @property
+    def index(self) -> tuple[np.ndarray, ...]:
+        return tuple(np.asarray(g.index) for g in self.groups)
+
+    # -- neighbour coupling ---------------------------------------------------------------
+
+    def outputs(self, y: tuple[Array, ...]) -> Float[Array, " n"]:
+        """``y_i = x_{i,1}`` of every agent, in agent order."""
+        out = jnp.zeros(self.n, dtype=y[0].dtype)
+        for g, w in zip(self.groups, y, strict=True):
+            out = out.at[g.index].set(w[..., 0])
+        return out
+
+    def neighbour_sums(self, y: tuple[Array, ...]) -> tuple[Array, ...]:
+        """``s_i = sum_j a_ij y_j`` for each group's agents (a sparse sum over the edges)."""
+        outs = self.outputs(y)
+        s = jax.ops.segment_sum(
+            self.weights * outs[self.senders], self.receivers, num_segments=self.n
+        )
+        return tuple(s[g.index] for g in self.groups)
+
+    # -- one agent ------------------------------------------------------------------------
+
+    def _agent_rhs(self, layout: StateLayout, agent: Agent, const, w, t, s):
+        sig = control(self.design, layout, agent.regressor, const, w, t, s)
+        xdot = agent.dynamics(w[layout.x], sig.u, t)
+        dw = jnp.concatenate([xdot, sig.xi_dot, sig.k_dot, sig.zeta_dot, *sig.theta_hat_dot])
+        return dw, sig.u
+
+    # -- the network ----------------------------------------------------------------------
+
+    def rhs(self, t, y: tuple[Array, ...]) -> tuple[Array, ...]:
+        """The closed-loop vector field ``y' = f(t, y)``."""
+        return self.rhs_and_control(t, y)[0]
+
+    def rhs_and_control(self, t, y):
+        """``f(t, y)`` and every agent's control input ``u`` (per group)."""
+        s = self.neighbour_sums(y)
+        out = []
+        for g, w, sg in zip(self.groups, y, s, strict=True):
+            fn = jax.vmap(lambda a, c, w_, s_, lay=g.layout: self._agent_rhs(lay, a, c, w_, t, s_))
+            out.append(fn(g.agents, g.const, w, sg))
+        return tuple(o[0] for o in out), tuple(o[1] for o in out)
+
+    def linearise(self, t, y):
+        """``f``, ``u``, the per-agent Jacobian blocks ``df_i/dw_i`` (neighbour outputs held
+        fixed) and ``df/dt``, each per group."""
+        s = self.neighbour_sums(y)
+        fs, us, jacs, dts = [], [], [], []
+        for g, w, sg in zip(self.groups, y, s, strict=True):
+
+            def one(a, c, w_, s_, lay=g.layout):
+                def f(w__, t_):
+                    dw, u = self._agent_rhs(lay, a, c, w__, t_, s_)
+                    return dw, (dw, u)
+
+                (jw, jt), (dw, u) = jax.jacfwd(f, argnums=(0, 1), has_aux=True)(w_, t)
+                return dw, u, jw, jt
+
+            dw, u, jw, jt = jax.vmap(one)(g.agents, g.const, w, sg)
+            fs.append(dw), us.append(u), jacs.append(jw), dts.append(jt)
+        return tuple(fs), tuple(us), tuple(jacs), tuple(dts)
+
+    def signals(self, t, y) -> tuple[ControlSignals, ...]:
+        """Every agent's :class:`ControlSignals` (per group) at one instant."""
+        s = self.neighbour_sums(y)
+        out = []
+        for g, w, sg in zip(self.groups, y, s, strict=True):
+            fn = jax.vmap(
+                lambda a, c, w_, s_, lay=g.layout: control(
+                    self.design, lay, a.regressor, c, w_, t, s_
+                )
+            )
+            out.append(fn(g.agents, g.const, w, sg))
+        return tuple(out)
+
+    def scatter(self, per_group: Sequence[Array], axis: int = 0) -> Array:
+        """Reassemble per-group arrays (agents on ``axis``) into agent order."""
+        first = per_group[0]
+        shape = list(first.shape)
+        shape[axis] = self.n
+        out = jnp.zeros(shape, dtype=first.dtype)
+        for g, a in zip(self.groups, per_group, strict=True):
+            idx = (slice(None),) * axis + (g.index,)
+            out = out.at[idx].set(a)
+        return out

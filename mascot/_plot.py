@@ -1,0 +1,347 @@
+"""Figures of a simulation result. Every function takes results and returns a new
+`matplotlib.figure.Figure` drawn on the non-interactive Agg canvas; pyplot is never used, so
+nothing is shown, nothing global is touched and a figure is freed once unreferenced.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import networkx as nx
+import numpy as np
+import xarray as xr
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import FancyArrowPatch
+
+from ._errors import MascotError
+
+__all__ = [
+    "figures_for",
+    "plot_controls",
+    "plot_nussbaum",
+    "plot_spread",
+    "plot_states",
+    "plot_states_grid",
+    "plot_topology",
+    "topology_layout",
+]
+
+_LEGEND_MAX_AGENTS = 10  # above this, per-agent legends are dropped and lines thinned
+_CIRCULAR_MAX_AGENTS = 30
+_DRAW_MAX_AGENTS = 200
+_SYMLOG_DECADES = 3.0
+_TIME_LABEL = "$t$ (s)"
+
+
+def _figure(nrows: int = 1, ncols: int = 1, *, width: float = 7.0, height: float = 3.6):
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
+    return fig, axes
+
+
+def _require(ds: xr.Dataset, *names: str) -> None:
+    if not isinstance(ds, xr.Dataset):
+        raise MascotError(f"ds must be an xarray.Dataset, got {type(ds).__name__}.")
+    missing = [name for name in names if name not in ds.variables]
+    if missing:
+        raise MascotError(
+            f"ds lacks the variable(s) {missing}; a simulation result has x, xi, z, alpha, k, "
+            "nussbaum, zeta, theta_hat, u and spread."
+        )
+
+
+def _title(ds: xr.Dataset, what: str) -> str:
+    case = ds.attrs.get("case")
+    title = f"{case}: {what}" if case else what
+    if int(ds.attrs.get("complete", 1)) == 0:
+        title += " (incomplete run)"
+    return title
+
+
+def _line_width(n: int) -> float:
+    return 1.4 if n <= _LEGEND_MAX_AGENTS else 0.6
+
+
+def _mark_divergence(ax: Axes, ds: xr.Dataset) -> None:
+    t = ds.attrs.get("diverged_at_time")
+    if t is not None and np.isfinite(t):
+        ax.axvline(float(t), color="0.3", linestyle=":", linewidth=1.0, label="diverged")
+
+
+def _agent_lines(ax: Axes, ds: xr.Dataset, values: xr.DataArray) -> None:
+    """One line per agent of `values` (dims time, agent) against time."""
+    t = ds["time"].values
+    data = values.transpose("time", "agent").values
+    agents = values["agent"].values
+    for column, agent in enumerate(agents):
+        ax.plot(t, data[:, column], linewidth=_line_width(len(agents)), label=f"agent {agent}")
+    _mark_divergence(ax, ds)
+    ax.grid(True, alpha=0.3)
+
+
+def _agent_legend(fig: Figure, ax: Axes, n: int) -> None:
+    if n <= _LEGEND_MAX_AGENTS:
+        handles, labels = ax.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside right upper", fontsize="small", frameon=False)
+
+
+def _check_step(ds: xr.Dataset, step: int) -> None:
+    steps = [int(s) for s in ds["step"].values]
+    if isinstance(step, bool) or not isinstance(step, int | np.integer) or step not in steps:
+        raise MascotError(f"step must be one of the dataset's steps {steps}, got {step!r}.")
+
+
+def plot_states(ds: xr.Dataset, step: int = 1) -> Figure:
+    """`x_{i,step}` of every agent against time, one line per agent."""
+    _require(ds, "x")
+    _check_step(ds, step)
+    fig, axes = _figure()
+    ax = axes[0, 0]
+    _agent_lines(ax, ds, ds["x"].sel(step=step))
+    ax.set_xlabel(_TIME_LABEL)
+    ax.set_ylabel(f"$x_{{i,{step}}}$")
+    ax.set_title(_title(ds, f"state $x_{{i,{step}}}$ of every agent"))
+    _agent_legend(fig, ax, ds.sizes["agent"])
+    return fig
+
+
+def plot_states_grid(ds: xr.Dataset) -> Figure:
+    """One panel per step `l`, showing `x_{i,l}` of every agent (the paper's state figures)."""
+    _require(ds, "x")
+    steps = [int(s) for s in ds["step"].values]
+    fig, axes = _figure(len(steps), 1, height=1.2 + 2.4 * len(steps))
+    for ax, step in zip(axes[:, 0], steps, strict=True):
+        _agent_lines(ax, ds, ds["x"].sel(step=step))
+        ax.set_ylabel(f"$x_{{i,{step}}}$")
+    axes[-1, 0].set_xlabel(_TIME_LABEL)
+    fig.suptitle(_title(ds, "states of every agent"))
+    _agent_legend(fig, axes[0, 0], ds.sizes["agent"])
+    return fig
+
+
+def plot_spread(ds: xr.Dataset) -> Figure:
+    """The output spread `max_ij |y_i - y_j|` against time, on a log axis, with the settling
+    band `ds.attrs["settling_band"]` when present."""
+    _require(ds, "spread")
+    fig, axes = _figure()
+    ax = axes[0, 0]
+    spread = ds["spread"].values.astype(float)
+    # A log axis cannot show exact zeros; they are left out rather than clipped.
+    ax.plot(ds["time"].values, np.where(spread > 0, spread, np.nan), label="spread")
+    ax.set_yscale("log")
+    band = ds.attrs.get("settling_band")
+    if band is not None and np.isfinite(band) and band > 0:
+        ax.axhline(
+            float(band),
+            color="tab:red",
+            linestyle="--",
+            linewidth=1.0,
+            label=f"settling band {float(band):.3g}",
+        )
+    _mark_divergence(ax, ds)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_xlabel(_TIME_LABEL)
+    ax.set_ylabel(r"$\max_{i,j} |y_i - y_j|$")
+    ax.set_title(_title(ds, "consensus spread of the outputs"))
+    if len(ax.get_lines()) > 1:
+        ax.legend(fontsize="small")
+    return fig
+
+
+def _symlog_scale(values: np.ndarray) -> dict[str, float] | None:
+    """`linthresh` and `linscale` of a symlog axis when the nonzero finite |values| span more
+    than ~3 decades (peak over the 10th percentile), else None."""
+    magnitude = np.abs(values[np.isfinite(values)])
+    magnitude = magnitude[magnitude > 0]
+    if magnitude.size == 0:
+        return None
+    top, low = float(magnitude.max()), float(np.percentile(magnitude, 10))
+    if math.log10(top / low) <= _SYMLOG_DECADES:
+        return None
+    # A power of ten keeps the tick labels round; the linear band gets room in proportion to
+    # the decades shown, so that the ticks at 0 and +-linthresh do not collide.
+    threshold = 10.0 ** math.floor(math.log10(max(low, top * 1e-9)))
+    return {"linthresh": threshold, "linscale": max(1.0, math.log10(top / threshold) / 5)}
+
+
+def plot_controls(ds: xr.Dataset) -> Figure:
+    """The control `u_i` of every agent against time; symlog axis for a wide range."""
+    _require(ds, "u")
+    fig, axes = _figure()
+    ax = axes[0, 0]
+    _agent_lines(ax, ds, ds["u"])
+    symlog = _symlog_scale(ds["u"].values)
+    if symlog is not None:
+        ax.set_yscale("symlog", **symlog)
+    ax.set_xlabel(_TIME_LABEL)
+    ax.set_ylabel("$u_i$")
+    ax.set_title(_title(ds, "control input of every agent"))
+    _agent_legend(fig, ax, ds.sizes["agent"])
+    return fig
+
+
+def plot_nussbaum(ds: xr.Dataset) -> Figure:
+    """The Nussbaum gain `k_{i,l}` and `N(k_{i,l})` for every step that has one: one row per
+    step, `k` on the left and `N(k)` on the right."""
+    _require(ds, "k", "nussbaum")
+    steps = [int(s) for s in ds["step"].values if np.isfinite(ds["k"].sel(step=s).values).any()]
+    if not steps:
+        fig, axes = _figure()
+        axes[0, 0].set_axis_off()
+        axes[0, 0].text(0.5, 0.5, "no step has a Nussbaum gain", ha="center", va="center")
+        fig.suptitle(_title(ds, "Nussbaum gains"))
+        return fig
+    fig, axes = _figure(len(steps), 2, width=9.0, height=1.2 + 2.4 * len(steps))
+    for row, step in enumerate(steps):
+        _agent_lines(axes[row, 0], ds, ds["k"].sel(step=step))
+        _agent_lines(axes[row, 1], ds, ds["nussbaum"].sel(step=step))
+        axes[row, 0].set_ylabel(f"$k_{{i,{step}}}$")
+        axes[row, 1].set_ylabel(f"$N(k_{{i,{step}}})$")
+    for ax in axes[-1]:
+        ax.set_xlabel(_TIME_LABEL)
+    fig.suptitle(_title(ds, "Nussbaum gains $k$ and $N(k) = k^2 \\cos k$"))
+    _agent_legend(fig, axes[0, 0], ds.sizes["agent"])
+    return fig
+
+
+def _check_graph(n: int, edges: Sequence[tuple[int, int, float]], roots: Sequence[int]) -> None:
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise MascotError(f"n must be a positive int (number of agents), got {n!r}.")
+    for edge in edges:
+        if len(edge) != 3:
+            raise MascotError(f"edges entries must be (j, i, w), got {edge!r}.")
+        j, i, w = edge
+        if not (1 <= j <= n and 1 <= i <= n) or j == i:
+            raise MascotError(f"edge {edge!r}: j and i must be distinct agents in 1..{n}.")
+        if not np.isfinite(w):
+            raise MascotError(f"edge {edge!r}: weight must be finite, got {w!r}.")
+    for root in roots:
+        if not 1 <= root <= n:
+            raise MascotError(f"roots entry {root!r} is not an agent in 1..{n}.")
+
+
+def topology_layout(n: int, edges: Sequence[tuple[int, int, float]]) -> np.ndarray:
+    """Deterministic node positions, shape `(n, 2)`, row `i - 1` for agent `i`: a circle
+    (agent 1 on top, clockwise) for `n <= 30`, else a seeded spring layout."""
+    _check_graph(n, edges, ())
+    if n <= _CIRCULAR_MAX_AGENTS:
+        angle = np.pi / 2 - 2 * np.pi * np.arange(n) / n
+        return np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    graph = nx.Graph()
+    graph.add_nodes_from(range(1, n + 1))
+    graph.add_edges_from((j, i) for j, i, _ in edges)
+    layout = nx.spring_layout(graph, seed=0)
+    return np.array([layout[a] for a in range(1, n + 1)], dtype=float)
+
+
+def plot_topology(
+    n: int,
+    edges: Sequence[tuple[int, int, float]],
+    roots: Sequence[int] = (),
+    title: str | None = None,
+) -> Figure:
+    """The directed communication graph: an arrow `j -> i` for each `(j, i, w)`, meaning agent
+    `i` hears agent `j`. Roots (agents that hear nobody) are highlighted; weights are shown
+    when they are not all equal. For more than 200 agents only a text summary is drawn."""
+    edges = [tuple(e) for e in edges]
+    roots = sorted({int(r) for r in roots})
+    _check_graph(n, edges, roots)
+    fig, axes = _figure(width=5.5, height=5.5)
+    ax = axes[0, 0]
+    ax.set_axis_off()
+    ax.set_title(title or "communication graph")
+    caption = "arrow j → i: agent i hears agent j"
+    if n > _DRAW_MAX_AGENTS:
+        summary = f"{n} agents, {len(edges)} edges\nroots: {roots or 'none'}\n(too many to draw)"
+        ax.text(0.5, 0.5, summary, ha="center", va="center", transform=ax.transAxes)
+        fig.supxlabel(caption, fontsize="small")
+        return fig
+    pos = topology_layout(n, edges)
+    size = 500.0 if n <= _CIRCULAR_MAX_AGENTS else 60.0
+    is_root = np.isin(np.arange(1, n + 1), roots)
+    # Node collections first, so that their gid names them for readers of the figure.
+    ax.scatter(*pos[~is_root].T, s=size, color="tab:blue", zorder=2, label="agent", gid="nodes")
+    if is_root.any():
+        ax.scatter(
+            *pos[is_root].T,
+            s=size * 1.3,
+            color="tab:orange",
+            edgecolor="black",
+            zorder=2,
+            label="root (hears nobody)",
+            gid="roots",
+        )
+    weights = {float(w) for _, _, w in edges}
+    show_weights = len(weights) > 1 and len(edges) <= 60
+    radius = math.sqrt(size) / 2 + 2  # points: arrows stop at the node's rim
+    for j, i, w in edges:
+        arrow = FancyArrowPatch(
+            pos[j - 1],
+            pos[i - 1],
+            arrowstyle="-|>",
+            mutation_scale=14,
+            connectionstyle="arc3,rad=0.12",
+            shrinkA=radius,
+            shrinkB=radius,
+            color="0.25",
+            linewidth=1.0,
+            zorder=1,
+        )
+        ax.add_patch(arrow)
+        if show_weights:
+            middle = (pos[j - 1] + pos[i - 1]) / 2
+            ax.text(*middle, f"{float(w):g}", fontsize="x-small", color="0.25")
+    if n <= _CIRCULAR_MAX_AGENTS:
+        for agent in range(1, n + 1):
+            ax.text(
+                *pos[agent - 1],
+                str(agent),
+                ha="center",
+                va="center",
+                color="white",
+                fontsize="small",
+                fontweight="bold",
+                zorder=3,
+            )
+    ax.set_aspect("equal")
+    ax.margins(0.15)
+    if is_root.any():
+        ax.legend(
+            loc="lower center",
+            bbox_to_anchor=(0.5, -0.08),
+            ncols=2,
+            fontsize="small",
+            frameon=False,
+            markerscale=0.5,
+        )
+    fig.supxlabel(caption, fontsize="small")
+    return fig
+
+
+def figures_for(
+    ds: xr.Dataset,
+    *,
+    n: int,
+    edges: Sequence[tuple[int, int, float]],
+    roots: Sequence[int] = (),
+) -> dict[str, Figure]:
+    """The standard figure set, keyed by file stem: `states`, `x1`, `x2` (when `m >= 2`),
+    `spread`, `controls`, `nussbaum` and `topology`."""
+    _require(ds, "x", "u", "spread", "k", "nussbaum")
+    if ds.sizes["agent"] != n:
+        raise MascotError(f"n={n!r} does not match the dataset's {ds.sizes['agent']} agents.")
+    figures = {"states": plot_states_grid(ds), "x1": plot_states(ds, step=1)}
+    if ds.sizes["step"] >= 2:
+        figures["x2"] = plot_states(ds, step=2)
+    figures["spread"] = plot_spread(ds)
+    figures["controls"] = plot_controls(ds)
+    figures["nussbaum"] = plot_nussbaum(ds)
+    case = ds.attrs.get("case")
+    figures["topology"] = plot_topology(
+        n, edges, roots, title=f"{case}: communication graph" if case else None
+    )
+    return figures

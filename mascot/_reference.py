@@ -1,0 +1,155 @@
+"""The reference-output generator of eq. (2).
+
+For an agent with neighbours (``d_i > 0``):
+
+    xi'_{i,l} = xi_{i,l+1},  l < m
+    xi'_{i,m} = gamma_i s_i - sum_p lambda_{i,p} xi_{i,p},   s_i = sum_j a_ij y_j,
+    gamma_i = lambda_{i,1} / d_i,
+
+with ``lambda`` chosen so that ``s^m + lambda_m s^{m-1} + ... + lambda_1`` has only negative real
+roots. A root agent (``d_i = 0``) holds ``xi_{i,1} = gamma_i`` (a designer's constant) and
+``xi_{i,l} = 0`` for ``l >= 2``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._errors import DesignError
+
+# Roots closer than this (relative) are treated as one repeated root: a k-fold real root is
+# perturbed by rounding into a small cluster of size ~ (1e-16)^(1/k).
+_CLUSTER = 1e-3
+
+
+def lambda_roots(lam: Sequence[float]) -> np.ndarray:
+    """Roots of ``s^m + lam[m-1] s^{m-1} + ... + lam[0]`` (``lam = (lambda_1, ..., lambda_m)``)."""
+    return np.roots(np.concatenate([[1.0], np.asarray(lam, float)[::-1]]))
+
+
+def _roots_negative_real(roots: np.ndarray) -> bool:
+    remaining = list(roots)
+    while remaining:
+        r0 = remaining.pop()
+        scale = _CLUSTER * max(1.0, abs(r0))
+        cluster = [r0] + [r for r in remaining if abs(r - r0) <= scale]
+        remaining = [r for r in remaining if abs(r - r0) > scale]
+        mean = np.mean(cluster)
+        if abs(mean.imag) > 1e-9 * max(1.0, abs(mean)) or not mean.real < 0:
+            return False
+    return True
+
+
+def check_lambda(lam, *, where: str = "lambda") -> np.ndarray:
+    """Validate the design constants of eq. (2); return them as a float array.
+
+    Raises DesignError listing the roots when one is not a negative real number."""
+    try:
+        arr = np.asarray(lam, dtype=float)
+    except (TypeError, ValueError):
+        raise DesignError(f"{where} must be a list of m positive numbers, got {lam!r}") from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise DesignError(f"{where} must be a list of m >= 1 numbers, got shape {arr.shape}")
+    bad = [(p + 1, v) for p, v in enumerate(arr) if not (math.isfinite(v) and v > 0)]
+    if bad:
+        p, v = bad[0]
+        raise DesignError(f"{where}: lambda_{p} = {v} must be a positive finite number")
+    roots = lambda_roots(arr)
+    if not _roots_negative_real(roots):
+        shown = ", ".join(_fmt_root(r) for r in sorted(roots, key=lambda r: (r.real, r.imag)))
+        poly = " + ".join(
+            [f"s^{len(arr)}"]
+            + [f"{arr[p]:g} s^{p}" if p else f"{arr[p]:g}" for p in range(len(arr) - 1, -1, -1)]
+        )
+        raise DesignError(
+            f"{where} = {arr.tolist()}: the roots of {poly} must all be negative real numbers "
+            f"(eq. (2)), got {shown}"
+        )
+    return arr
+
+
+def _fmt_root(r: complex) -> str:
+    if abs(r.imag) < 1e-12:
+        return f"{r.real:.6g}"
+    return f"{r.real:.6g}{r.imag:+.6g}j"
+
+
+def binomial_lambda(m: int, pole: float = 1.0) -> tuple[float, ...]:
+    """``lambda`` placing all ``m`` roots at ``-pole``: the coefficients of ``(s + pole)^m``."""
+    if not (isinstance(m, int) and m >= 1):
+        raise DesignError(f"binomial_lambda: m must be an int >= 1, got {m!r}")
+    if not (math.isfinite(pole) and pole > 0):
+        raise DesignError(f"binomial_lambda: pole must be positive, got {pole!r}")
+    return tuple(math.comb(m, p) * pole ** (m - p) for p in range(m))
+
+
+class ReferenceGenerator(eqx.Module):
+    """Design of eq. (2): ``lambda`` (``(lambda_1, ..., lambda_m)``, shared by all agents or one
+    row per agent) and the root agent's constant ``root_gamma``.
+
+    ``root_gamma = None`` lets the root hold its own initial output, ``gamma = y_root(0)``."""
+
+    lam: tuple[float, ...] | tuple[tuple[float, ...], ...] = eqx.field(static=True)
+    root_gamma: float | None = eqx.field(static=True, default=None)
+
+    def __init__(self, lam, root_gamma: float | None = None):
+        arr = np.asarray(lam, dtype=float) if _is_numeric(lam) else None
+        if arr is not None and arr.ndim == 2:
+            for i, row in enumerate(arr, start=1):
+                check_lambda(row, where=f"lambda of agent {i}")
+            self.lam = tuple(tuple(float(v) for v in row) for row in arr)
+        else:
+            self.lam = tuple(float(v) for v in check_lambda(lam))
+        if root_gamma is not None and not (
+            isinstance(root_gamma, int | float) and math.isfinite(root_gamma)
+        ):
+            raise DesignError(f"root_gamma must be a finite number or None, got {root_gamma!r}")
+        self.root_gamma = None if root_gamma is None else float(root_gamma)
+
+    @property
+    def order(self) -> int:
+        return len(self.lam[0]) if isinstance(self.lam[0], tuple) else len(self.lam)
+
+    def lambdas(self, n: int) -> np.ndarray:
+        """``lambda`` as an ``(n, m)`` array."""
+        arr = np.asarray(self.lam, float)
+        if arr.ndim == 1:
+            return np.broadcast_to(arr, (n, arr.size)).copy()
+        if arr.shape[0] != n:
+            raise DesignError(f"lambda has {arr.shape[0]} rows, the network has {n} agents")
+        return arr
+
+    def gammas(self, in_degree: np.ndarray, y0: np.ndarray) -> np.ndarray:
+        """``gamma_i = lambda_{i,1} / d_i`` for ``d_i > 0``; the root's constant otherwise."""
+        lam1 = self.lambdas(len(in_degree))[:, 0]
+        root = in_degree == 0
+        safe = np.where(root, 1.0, in_degree)
+        root_value = np.asarray(y0, float) if self.root_gamma is None else self.root_gamma
+        return np.where(root, root_value, lam1 / safe)
+
+
+def _is_numeric(value) -> bool:
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def xi_dot(
+    xi: Float[Array, " m"],
+    s: Float[Array, ""],
+    lam: Float[Array, " m"],
+    gamma: Float[Array, ""],
+    is_root: Float[Array, ""],
+) -> Float[Array, " m"]:
+    """Eq. (2) for one agent; all zero for a root agent (``is_root = 1``)."""
+    top = gamma * s - jnp.dot(lam, xi)
+    law = jnp.concatenate([xi[1:], jnp.reshape(top, (1,))])
+    return (1.0 - is_root) * law

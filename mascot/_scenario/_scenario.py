@@ -1,0 +1,54 @@
+"""A scenario: a network with its initial values, horizon, output grid and solver; what a
+scenario file describes and what ``mascot run`` simulates."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import numpy as np
+
+from .._network import Network
+from .._result import SimulationResult
+from .._simulate import simulate
+from .._solver._rosenbrock import RosenbrockW
+
+
+class Scenario(eqx.Module):
+    """Everything one simulation needs. ``spec`` is the complete, resolved description (every
+    random draw replaced by its value) from which the scenario file is written back;
+    ``draws`` records the values drawn from ``seed``."""
+
+    name: str = eqx.field(static=True)
+    network: Network
+    t1: float = eqx.field(static=True)
+    x0: np.ndarray
+    xi0: np.ndarray | None
+    ts: np.ndarray
+    solver: RosenbrockW
+    seed: int | None = eqx.field(static=True)
+    draws: dict[str, Any] = eqx.field(static=True)
+    spec: dict[str, Any] = eqx.field(static=True)
+    description: str = eqx.field(static=True, default="")
+
+    def simulate(
+        self, *, progress: Callable[[float, float], None] | None = None, throw: bool = True
+    ) -> SimulationResult:
+        """Run :func:`mascot.simulate` with this scenario's settings."""
+        return simulate(
+            self.network,
+            self.t1,
+            self.x0,
+            xi0=self.xi0,
+            ts=self.ts,
+            solver=self.solver,
+            progress=progress,
+            throw=throw,
+        )
+
+    def to_toml(self) -> str:
+        """The complete scenario as TOML text (``mascot run`` on it reproduces this run)."""
+        from ._spec import spec_to_toml
+
+        return spec_to_toml(self.spec)

@@ -1,0 +1,188 @@
+"""Integrate a network's closed loop from given initial values: :func:`simulate`."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike
+
+from ._errors import DivergenceError, MascotError
+from ._network import ClosedLoop, Network
+from ._result import SimulationResult
+from ._solver._rosenbrock import (
+    DONE,
+    RUNNING,
+    STATUS_TEXT,
+    AbstractSolver,
+    RosenbrockW,
+    advance,
+    initial_state,
+)
+
+_advance = eqx.filter_jit(advance)
+
+
+def _matrix(name: str, value, shape: tuple[int, int]) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise MascotError(f"{name} must be an array of numbers of shape {shape}") from None
+    if arr.ndim == 1 and shape[1] == 1 and arr.size == shape[0]:
+        arr = arr[:, None]
+    if arr.shape != shape:
+        raise MascotError(f"{name} must have shape {shape} (agents, steps), got {arr.shape}")
+    bad = np.argwhere(~np.isfinite(arr))
+    if bad.size:
+        i, l = bad[0]
+        raise MascotError(
+            f"{name}[{i}, {l}] (agent {i + 1}, step {l + 1}) = {arr[i, l]} is not finite"
+        )
+    return arr
+
+
+def output_grid(t0: float, t1: float, ts: ArrayLike | None) -> np.ndarray:
+    """The output times: ``ts`` validated, or a default grid of 20 points per second."""
+    if not (np.isfinite(t0) and np.isfinite(t1)) or not t1 > t0:
+        raise MascotError(f"t1 must be a finite time after t0 = {t0}, got t1 = {t1}")
+    if ts is None:
+        return np.linspace(t0, t1, max(101, int(round(20 * (t1 - t0))) + 1))
+    grid = np.asarray(ts, dtype=float).reshape(-1)
+    if grid.size == 0:
+        raise MascotError("ts is empty; give at least one output time")
+    if not np.all(np.isfinite(grid)):
+        raise MascotError("ts holds non-finite times")
+    if np.any(np.diff(grid) <= 0):
+        k = int(np.flatnonzero(np.diff(grid) <= 0)[0])
+        raise MascotError(
+            f"ts must be strictly increasing: ts[{k}] = {grid[k]}, ts[{k + 1}] = {grid[k + 1]}"
+        )
+    if grid[0] < t0 or grid[-1] > t1:
+        raise MascotError(f"ts must lie in [t0, t1] = [{t0}, {t1}], got [{grid[0]}, {grid[-1]}]")
+    return grid
+
+
+def initial_values(
+    network: Network,
+    x0: ArrayLike,
+    *,
+    xi0: ArrayLike | None = None,
+    k0: ArrayLike | None = None,
+    zeta0: ArrayLike | None = None,
+    theta_hat0: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+    """The closed-loop initial state per group, the ``gamma_i`` and the agent-ordered ``xi0``.
+
+    ``x0`` and ``xi0`` are ``(n, m)``; ``xi0`` defaults to ``x0`` (``z_1(0) = 0``), and a root
+    agent's ``xi`` is always ``[gamma, 0, ..., 0]``. ``k0``, ``zeta0`` (``(n, m)``) and
+    ``theta_hat0`` (``(n, m, q)``, padded) default to zero."""
+    n, m = network.n, network.m
+    x0 = _matrix("x0", x0, (n, m))
+    xi0 = x0.copy() if xi0 is None else _matrix("xi0", xi0, (n, m))
+    gam = network.gammas(x0[:, 0])
+    root = network.topology.in_degree == 0
+    xi0[root] = 0.0
+    xi0[root, 0] = gam[root]
+    k0 = np.zeros((n, m)) if k0 is None else _matrix("k0", k0, (n, m))
+    zeta0 = np.zeros((n, m)) if zeta0 is None else _matrix("zeta0", zeta0, (n, m))
+    closed = ClosedLoop(network, gam)
+    states = []
+    for g in closed.groups:
+        lay, idx = g.layout, np.asarray(g.index)
+        w = np.zeros((idx.size, lay.size))
+        w[:, lay.x], w[:, lay.xi] = x0[idx], xi0[idx]
+        w[:, lay.k] = k0[idx][:, lay.known :]
+        w[:, lay.zeta] = zeta0[idx]
+        if theta_hat0 is not None:
+            th = np.asarray(theta_hat0, dtype=float)
+            if th.ndim != 3 or th.shape[:2] != (n, m) or not np.all(np.isfinite(th)):
+                raise MascotError(
+                    f"theta_hat0 must be a finite array of shape ({n}, {m}, q), got {th.shape}"
+                )
+            for l in lay.unknown_steps:
+                q = lay.theta_dim(l)
+                if th.shape[2] < q:
+                    raise MascotError(
+                        f"theta_hat0 needs {q} entries for step {l}, got {th.shape[2]}"
+                    )
+                w[:, lay.theta(l)] = th[idx, l - 1, :q]
+        states.append(w)
+    return gam, xi0, closed, tuple(states)
+
+
+def simulate(
+    network: Network,
+    t1: float,
+    x0: ArrayLike,
+    *,
+    xi0: ArrayLike | None = None,
+    k0: ArrayLike | None = None,
+    zeta0: ArrayLike | None = None,
+    theta_hat0: ArrayLike | None = None,
+    t0: float = 0.0,
+    ts: ArrayLike | None = None,
+    solver: AbstractSolver | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    chunks: int = 50,
+    throw: bool = True,
+) -> SimulationResult:
+    """Simulate the closed loop of ``network`` on ``[t0, t1]``.
+
+    **Arguments:** ``x0`` (``(n, m)``) initial plant states; ``xi0``, ``k0``, ``zeta0``,
+    ``theta_hat0`` controller initial states (see :func:`initial_values`); ``ts`` the output times
+    (default: 20 per second); ``solver`` (default :class:`RosenbrockW`); ``progress(t, t1)`` is
+    called as the run advances; ``throw`` raises :class:`DivergenceError` (carrying the partial
+    result as ``.result``) when the run fails, else the result says so in ``complete`` and
+    ``message``.
+
+    Peaks of ``|u|`` and ``|x|`` are taken over every accepted step, not only the output grid.
+    """
+    jax.config.update("jax_enable_x64", True)
+    solver = RosenbrockW() if solver is None else solver
+    if not isinstance(solver, RosenbrockW):
+        raise MascotError(f"solver must be a RosenbrockW, got {type(solver).__name__}")
+    t0, t1 = float(t0), float(t1)
+    grid = output_grid(t0, t1, ts)
+    if not (isinstance(chunks, int) and chunks >= 1):
+        raise MascotError(f"chunks must be an int >= 1, got {chunks!r}")
+    gam, xi0_used, closed, y0 = initial_values(
+        network, x0, xi0=xi0, k0=k0, zeta0=zeta0, theta_hat0=theta_hat0
+    )
+    start = time.perf_counter()
+    y0j = tuple(jnp.asarray(a) for a in y0)
+    state = initial_state(closed.layouts, t0, y0j, jnp.asarray(grid), solver.atol, solver.rtol)
+    bounds = np.linspace(t0, t1, chunks + 1)[1:]
+    for t_end in bounds:
+        if int(state.status) != RUNNING:
+            break
+        state = _advance(closed, solver, state, jnp.asarray(t_end))
+        if progress is not None:
+            progress(float(state.t), t1)
+    jax.block_until_ready(state)
+    wall = time.perf_counter() - start
+    status = int(state.status)
+    if status == RUNNING:
+        status = DONE
+    result = SimulationResult.from_loop(
+        network=network,
+        closed=closed,
+        state=state,
+        status=status,
+        gammas=gam,
+        x0=np.asarray(x0, float),
+        xi0=xi0_used,
+        wall_time=wall,
+        solver=solver,
+    )
+    if status != DONE and throw:
+        err = DivergenceError(result.message)
+        err.result = result
+        raise err
+    return result
+
+
+__all__ = ["simulate", "initial_values", "output_grid", "STATUS_TEXT"]

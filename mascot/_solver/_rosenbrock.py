@@ -1,0 +1,355 @@
+"""An adaptive Rosenbrock-W integrator over per-agent Jacobian blocks.
+
+The closed loop is stiff (ALGORITHM.md section 7): its robust terms have slope
+``zeta eta^2 / epsilon`` amplified by ``|N(k)|``. A W-method keeps its order with any
+approximation of the Jacobian, so it can use the per-agent blocks ``df_i/dw_i`` (neighbour
+outputs held fixed) and never forms the ``(nW) x (nW)`` matrix: each step factorises ``n`` small
+``W x W`` blocks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+from jaxtyping import Array, Float, Int
+
+from .._errors import MascotError
+from ._tableau import ROS34PW2, RosenbrockTableau
+
+# Status codes of a run.
+RUNNING, DONE, MAX_STEPS, STEP_COLLAPSE, NON_FINITE = 0, 1, 2, 3, 4
+STATUS_TEXT = {
+    RUNNING: "running",
+    DONE: "completed",
+    MAX_STEPS: "reached the maximum number of steps",
+    STEP_COLLAPSE: "the step size collapsed",
+    NON_FINITE: "the vector field became non-finite",
+}
+
+
+class AbstractSolver(eqx.Module):
+    """A time-stepping method for the closed loop."""
+
+    rtol: eqx.AbstractVar[float]
+    atol: eqx.AbstractVar[float]
+    max_steps: eqx.AbstractVar[int]
+
+
+def _check_tol(name: str, value, *, positive: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise MascotError(f"{name} must be a finite number, got {value!r}")
+    if positive and not value > 0:
+        raise MascotError(f"{name} must be > 0, got {value!r}")
+    return float(value)
+
+
+class RosenbrockW(AbstractSolver):
+    """Adaptive Rosenbrock-W method (default ROS34PW2: 4 stages, order 3(2), L-stable) with
+    per-agent Jacobian blocks, re-evaluated after every accepted step.
+
+    The error norm is the largest per-agent RMS of ``err / (atol + rtol |y|)``: every agent is
+    integrated to the tolerance, however many agents the network has."""
+
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    max_steps: int = 500_000
+    safety: float = 0.9
+    min_factor: float = 0.2
+    max_factor: float = 5.0
+    tableau: RosenbrockTableau = eqx.field(static=True, default=ROS34PW2)
+
+    def __check_init__(self):
+        _check_tol("rtol", self.rtol)
+        _check_tol("atol", self.atol)
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
+            raise MascotError(f"max_steps must be an int, got {self.max_steps!r}")
+        if self.max_steps < 1:
+            raise MascotError(f"max_steps must be >= 1, got {self.max_steps}")
+
+
+class LoopState(eqx.Module):
+    """Everything the integration carries from one step to the next.
+
+    After an accepted step the vector field, its Jacobian blocks and ``df/dt`` at the new point
+    are due (``fresh = False``); the next iteration computes them once, records the peaks and
+    fills the output times of the step just taken (cubic Hermite on ``[t_prev, t]``)."""
+
+    t: Float[Array, ""]
+    y: tuple[Array, ...]
+    h: Float[Array, ""]
+    fresh: Array  # bool: f, jac, f_t belong to (t, y)
+    f: tuple[Array, ...]
+    jac: tuple[Array, ...]
+    f_t: tuple[Array, ...]
+    t_prev: Float[Array, ""]
+    y_prev: tuple[Array, ...]
+    f_prev: tuple[Array, ...]
+    steps: Int[Array, ""]
+    rejected: Int[Array, ""]
+    rhs_evals: Int[Array, ""]
+    jac_evals: Int[Array, ""]
+    status: Int[Array, ""]
+    worst: Int[Array, ""]  # flat index of the worst component at the last failure
+    ts: Float[Array, " T"]
+    saved: tuple[Array, ...]
+    saved_upto: Int[Array, ""]  # number of output times filled
+    peak_u: tuple[Array, ...]
+    peak_x: tuple[Array, ...]
+
+
+def _finite(tree) -> Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree.leaves(tree)]))
+
+
+def _flat_worst(tree) -> Array:
+    """Flat index (over the concatenated groups) of the largest |entry|, NaN counting as inf."""
+    flat = jnp.concatenate([jnp.ravel(a) for a in jax.tree.leaves(tree)])
+    flat = jnp.where(jnp.isnan(flat), jnp.inf, jnp.abs(flat))
+    return jnp.argmax(flat)
+
+
+def initial_state(layouts, t0, y0, ts, atol: float, rtol: float) -> LoopState:
+    """The loop state at ``(t0, y0)``; the first iteration evaluates the vector field.
+
+    Every leaf is strongly typed, so that the state a chunk returns has the same types as the
+    initial one and one compilation serves the whole run."""
+    dtype = ts.dtype
+    zeros = tuple(jnp.zeros_like(a) for a in y0)
+    jac = tuple(jnp.zeros(a.shape + a.shape[-1:], a.dtype) for a in y0)
+    saved = tuple(jnp.full((ts.shape[0],) + a.shape, jnp.nan, dtype) for a in y0)
+    return jax.tree.map(lambda a: jnp.array(a, dtype=a.dtype), LoopState(
+        t=jnp.asarray(t0, dtype),
+        y=y0,
+        h=jnp.asarray(-1.0, dtype),  # chosen once f(t0, y0) is known
+        fresh=jnp.asarray(False),
+        f=zeros,
+        jac=jac,
+        f_t=zeros,
+        t_prev=jnp.asarray(t0, dtype),
+        y_prev=y0,
+        f_prev=zeros,
+        steps=jnp.asarray(0),
+        rejected=jnp.asarray(0),
+        rhs_evals=jnp.asarray(0),
+        jac_evals=jnp.asarray(0),
+        status=jnp.asarray(RUNNING),
+        worst=jnp.asarray(-1),
+        ts=ts,
+        saved=saved,
+        saved_upto=jnp.asarray(0),
+        peak_u=tuple(jnp.zeros(a.shape[:-1], dtype) for a in y0),
+        peak_x=tuple(
+            jnp.zeros(a.shape[:-1] + (lay.m,), dtype) for a, lay in zip(y0, layouts, strict=True)
+        ),
+    ))
+
+
+def _hermite(theta, h, y0, f0, y1, f1):
+    h00 = (1 + 2 * theta) * (1 - theta) ** 2
+    h10 = theta * (1 - theta) ** 2
+    h01 = theta**2 * (3 - 2 * theta)
+    h11 = theta**2 * (theta - 1)
+    return jax.tree.map(
+        lambda a, fa, b, fb: h00 * a + h10 * h * fa + h01 * b + h11 * h * fb, y0, f0, y1, f1
+    )
+
+
+def _where(pred, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
+
+
+def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
+    """Integrate from ``state.t`` to ``t_end`` (or until a failure), filling the output buffer.
+
+    ``problem`` provides ``rhs(t, y)``, ``linearise(t, y) -> (f, u, jac, f_t)`` and ``layouts``;
+    ``y`` is a tuple of ``(n_g, W_g)`` arrays and ``jac`` the matching ``(n_g, W_g, W_g)`` blocks.
+    """
+    tab = solver.tableau
+    s = tab.stages
+    a_mat, c_mat = jnp.asarray(tab.a), jnp.asarray(tab.C)
+
+    def scaled(e, y, y_new):
+        return tuple(
+            ei / (solver.atol + solver.rtol * jnp.maximum(jnp.abs(a), jnp.abs(b)))
+            for ei, a, b in zip(e, y, y_new, strict=True)
+        )
+
+    def error_norm(err, y, y_new):
+        per_agent = [jnp.max(jnp.sqrt(jnp.mean(q**2, axis=-1))) for q in scaled(err, y, y_new)]
+        return jnp.max(jnp.stack(per_agent))
+
+    def refresh(st: LoopState) -> LoopState:
+        """Vector field, Jacobian blocks and peaks at a new point; fill the output times."""
+        due = ~st.fresh
+        no_u = tuple(jnp.zeros(a.shape[:-1], a.dtype) for a in st.y)
+        f, u, jac, f_t = jax.lax.cond(
+            due,
+            lambda: problem.linearise(st.t, st.y),
+            lambda: (st.f, no_u, st.jac, st.f_t),
+        )
+        ok = _finite((f, jac, f_t))
+        first = st.h < 0
+        # Starting step (Hairer, Norsett & Wanner I, II.4, first part).
+        sc = tuple(solver.atol + solver.rtol * jnp.abs(a) for a in st.y)
+        d0 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(st.y, sc, strict=True)]))
+        d1 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(f, sc, strict=True)]))
+        h0 = jnp.where((d0 > 1e-5) & (d1 > 1e-5), 0.01 * d0 / d1, 1e-6)
+        h0 = jnp.clip(h0, 1e-10, jnp.maximum(t_end - st.t, 1e-10))
+        f_prev = _where(first, f, st.f_prev)
+        span = jnp.where(first, 1.0, st.t - st.t_prev)
+
+        def cond_save(carry):
+            upto, _ = carry
+            nxt = st.ts[jnp.minimum(upto, st.ts.shape[0] - 1)]
+            return (upto < st.ts.shape[0]) & (nxt <= st.t) & ok
+
+        def body_save(carry):
+            upto, saved = carry
+            theta = jnp.where(first, 1.0, (st.ts[upto] - st.t_prev) / span)
+            val = _hermite(theta, span, st.y_prev, f_prev, st.y, f)
+            return upto + 1, tuple(b.at[upto].set(v) for b, v in zip(saved, val, strict=True))
+
+        upto, saved = jax.lax.while_loop(cond_save, body_save, (st.saved_upto, st.saved))
+        peak_x = tuple(
+            jnp.maximum(p, jnp.abs(a[..., : p.shape[-1]]))
+            for p, a in zip(st.peak_x, st.y, strict=True)
+        )
+        peak_u = tuple(jnp.maximum(p, jnp.abs(a)) for p, a in zip(st.peak_u, u, strict=True))
+        return eqx.tree_at(
+            lambda q: (
+                q.fresh,
+                q.f,
+                q.jac,
+                q.f_t,
+                q.h,
+                q.status,
+                q.worst,
+                q.saved,
+                q.saved_upto,
+                q.peak_u,
+                q.peak_x,
+                q.rhs_evals,
+                q.jac_evals,
+            ),
+            st,
+            (
+                jnp.asarray(True),
+                f,
+                jac,
+                f_t,
+                jnp.where(first, h0, st.h),
+                jnp.where(ok, st.status, NON_FINITE),
+                jnp.where(ok, st.worst, _flat_worst((f, f_t))),
+                saved,
+                upto,
+                peak_u,
+                peak_x,
+                st.rhs_evals + due,
+                st.jac_evals + due,
+            ),
+        )
+
+    def attempt(st: LoopState, h):
+        eye = [jnp.eye(j.shape[-1], dtype=j.dtype) for j in st.jac]
+        lus = [
+            jax.vmap(jsl.lu_factor)(e / (h * tab.gamma) - j)
+            for e, j in zip(eye, st.jac, strict=True)
+        ]
+
+        def solve(rhs):
+            return tuple(jax.vmap(jsl.lu_solve)(lu, r) for lu, r in zip(lus, rhs, strict=True))
+
+        def stage_rhs(i, us, fi):
+            corr = tuple(jnp.tensordot(c_mat[i], u, axes=1) / h for u in us)
+            return tuple(
+                fa + ca + h * jnp.asarray(tab.d)[i] * ft
+                for fa, ca, ft in zip(fi, corr, st.f_t, strict=True)
+            )
+
+        us0 = tuple(jnp.zeros((s,) + a.shape, a.dtype) for a in st.y)
+        u1 = solve(stage_rhs(0, us0, st.f))
+        us = tuple(b.at[0].set(v) for b, v in zip(us0, u1, strict=True))
+
+        def stage(i, us):
+            yi = tuple(
+                a + jnp.tensordot(a_mat[i], u, axes=1) for a, u in zip(st.y, us, strict=True)
+            )
+            fi = problem.rhs(st.t + jnp.asarray(tab.c)[i] * h, yi)
+            ui = solve(stage_rhs(i, us, fi))
+            return tuple(b.at[i].set(v) for b, v in zip(us, ui, strict=True))
+
+        us = jax.lax.fori_loop(1, s, stage, us)
+        m, me = jnp.asarray(tab.m), jnp.asarray(tab.m_error)
+        y_new = tuple(a + jnp.tensordot(m, u, axes=1) for a, u in zip(st.y, us, strict=True))
+        err = tuple(jnp.tensordot(me, u, axes=1) for u in us)
+        return y_new, err
+
+    def step(st: LoopState) -> LoopState:
+        remaining = t_end - st.t
+        last = st.h >= remaining * (1 - 1e-12)
+        h = jnp.where(last, remaining, st.h)
+        y_new, err = attempt(st, h)
+        enorm = error_norm(err, st.y, y_new)
+        ok_num = jnp.isfinite(enorm) & _finite(y_new)
+        accept = ok_num & (enorm <= 1.0)
+        factor = jnp.where(
+            ok_num,
+            jnp.clip(
+                solver.safety * jnp.maximum(enorm, 1e-10) ** (-1.0 / (tab.embedded_order + 1)),
+                solver.min_factor,
+                solver.max_factor,
+            ),
+            0.25,
+        )
+        factor = jnp.where(accept, factor, jnp.minimum(factor, 0.9))
+        h_next = jnp.where(accept & last, jnp.maximum(st.h, h * factor), h * factor)
+        collapse = ~accept & (h_next < 1e-13 * jnp.maximum(1.0, jnp.abs(st.t)))
+        steps = st.steps + 1
+        status = jnp.where(collapse, STEP_COLLAPSE, st.status)
+        status = jnp.where((status == RUNNING) & (steps >= solver.max_steps), MAX_STEPS, status)
+        worst = jnp.where(accept, st.worst, _flat_worst(scaled(err, st.y, st.y)))
+        return eqx.tree_at(
+            lambda q: (
+                q.t,
+                q.y,
+                q.h,
+                q.fresh,
+                q.t_prev,
+                q.y_prev,
+                q.f_prev,
+                q.steps,
+                q.rejected,
+                q.rhs_evals,
+                q.status,
+                q.worst,
+            ),
+            st,
+            (
+                jnp.where(accept, st.t + h, st.t),
+                _where(accept, y_new, st.y),
+                h_next,
+                ~accept,
+                jnp.where(accept, st.t, st.t_prev),
+                _where(accept, st.y, st.y_prev),
+                _where(accept, st.f, st.f_prev),
+                steps,
+                st.rejected + jnp.where(accept, 0, 1),
+                st.rhs_evals + s - 1,
+                status,
+                worst,
+            ),
+        )
+
+    def cond(st: LoopState):
+        return (st.status == RUNNING) & ((st.t < t_end) | ~st.fresh)
+
+    def body(st: LoopState):
+        st = refresh(st)
+        go = (st.status == RUNNING) & (st.t < t_end)
+        return _where(go, step(st), st)
+
+    return jax.lax.while_loop(cond, body, state)
