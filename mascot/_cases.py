@@ -94,6 +94,28 @@ def paper_case_spec(name: str, *, t1: float = 30.0, seed: int = 0) -> dict[str, 
     }
 
 
+def third_order_spec(*, t1: float = 20.0) -> dict[str, Any]:
+    """A third-order network of 4 agents on a ring (not from the paper; case C1): the agents of
+    :func:`mascot.third_order_agent`, ``lambda`` with a triple root at -1."""
+    return {
+        "name": "third_order",
+        "description": "four third-order agents on a directed ring (not from the paper)",
+        "t1": t1,
+        "graph": {"n": 4, "edges": [[1, 2], [2, 3], [3, 4], [4, 1]]},
+        "agents": {"kind": "third_order"},
+        "design": {
+            "c": [3.0, 3.0, 3.0],
+            "mu": [0.5, 0.5, 0.5],
+            "rho": [1.0, 1.0, 1.0],
+            "lambda": [1.0, 3.0, 3.0],
+        },
+        "initial": {
+            "x0": [[1.0, 0.0, 0.0], [-0.5, 0.2, 0.0], [0.8, -0.3, 0.0], [-1.0, 0.0, 0.1]],
+            "xi0": "x0",
+        },
+    }
+
+
 def paper_scenario(name: str, *, t1: float = 30.0, seed: int = 0) -> Scenario:
     """The :class:`Scenario` of one paper case (see :func:`paper_case_spec`)."""
     return scenario_from_dict(

@@ -100,3 +100,35 @@ def example2_agent(i: int) -> Agent:
 
 
 AGENT_KINDS = {"norrbin_vessel": norrbin_vessel, "example2": example2_agent}
+
+
+def _third_phi1(x):
+    return jnp.cos(x[:1])
+
+
+def _third_phi2(x):
+    return x[:1] * jnp.sin(x[1:2])
+
+
+def _third_phi3(x):
+    return x[1:2] * jnp.cos(x[2:3])
+
+
+THIRD_ORDER_REGRESSOR = FunctionRegressor((_third_phi1, _third_phi2, _third_phi3), dim=1)
+
+
+def third_order_agent(i: int) -> Agent:
+    """A third-order agent in the spirit of Example 2 (not from the paper), for benchmarks and
+    tests of ``m = 3``: ``phi = [cos x_1, x_1 sin x_2, x_2 cos x_3]``, ``theta = 1 - 0.1 i``,
+    ``g = [1.1 - 0.1 i, 1 + 0.05 i, (-1)^i (0.5 + 0.1 i)]``,
+    ``tau = [0.2 sin t, 0.1 cos t, 0.05 i sin t]``."""
+    i = _check_index("third_order_agent", i)
+    return Agent(
+        THIRD_ORDER_REGRESSOR,
+        gains=[1.1 - 0.1 * i, 1.0 + 0.05 * i, (-1) ** i * (0.5 + 0.1 * i)],
+        theta=[1.0 - 0.1 * i],
+        disturbance=Sinusoid([0.2, 0.1, 0.05 * i], frequency=1.0, phase=[0.0, math.pi / 2, 0.0]),
+    )
+
+
+AGENT_KINDS["third_order"] = third_order_agent
