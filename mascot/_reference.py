@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from fractions import Fraction
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -23,27 +24,75 @@ from jaxtyping import Array, Float
 
 from ._errors import DesignError
 
-# Roots closer than this (relative) are treated as one repeated root: a k-fold real root is
-# perturbed by rounding into a small cluster of size ~ (1e-16)^(1/k).
-_CLUSTER = 1e-3
-
 
 def lambda_roots(lam: Sequence[float]) -> np.ndarray:
     """Roots of ``s^m + lam[m-1] s^{m-1} + ... + lam[0]`` (``lam = (lambda_1, ..., lambda_m)``)."""
     return np.roots(np.concatenate([[1.0], np.asarray(lam, float)[::-1]]))
 
 
-def _roots_negative_real(roots: np.ndarray) -> bool:
-    remaining = list(roots)
-    while remaining:
-        r0 = remaining.pop()
-        scale = _CLUSTER * max(1.0, abs(r0))
-        cluster = [r0] + [r for r in remaining if abs(r - r0) <= scale]
-        remaining = [r for r in remaining if abs(r - r0) > scale]
-        mean = np.mean(cluster)
-        if abs(mean.imag) > 1e-9 * max(1.0, abs(mean)) or not mean.real < 0:
-            return False
-    return True
+# Exact root location (Sturm's theorem in rational arithmetic): floating-point root finders
+# scatter a k-fold root over a circle of radius ~ (1e-16)^(1/k), which for the usual choice of
+# repeated poles would look complex.
+
+
+def _trim(p: list[Fraction]) -> list[Fraction]:
+    while len(p) > 1 and p[0] == 0:
+        p = p[1:]
+    return p
+
+
+def _rem(a: list[Fraction], b: list[Fraction]) -> list[Fraction]:
+    a = list(a)
+    while len(a) >= len(b) and any(a):
+        q = a[0] / b[0]
+        for k in range(len(b)):
+            a[k] -= q * b[k]
+        a = a[1:]
+    return _trim(a) if a else [Fraction(0)]
+
+
+def _gcd(a: list[Fraction], b: list[Fraction]) -> list[Fraction]:
+    while any(b):
+        a, b = b, _rem(a, b)
+    return [c / a[0] for c in a]
+
+
+def _div(a: list[Fraction], b: list[Fraction]) -> list[Fraction]:
+    a, out = list(a), []
+    while len(a) >= len(b):
+        q = a[0] / b[0]
+        out.append(q)
+        for k in range(len(b)):
+            a[k] -= q * b[k]
+        a = a[1:]
+    return out
+
+
+def _sign_changes(values) -> int:
+    signs = [v > 0 for v in values if v != 0]
+    return sum(1 for a, b in zip(signs, signs[1:], strict=False) if a != b)
+
+
+def _roots_negative_real(lam: np.ndarray) -> bool:
+    """All roots of ``s^m + ... + lambda_1`` are real and negative (exactly, with multiplicity)."""
+    poly = [Fraction(1)] + [Fraction(float(v)) for v in lam[::-1]]  # highest power first
+    if poly[-1] == 0:
+        return False  # a root at 0
+    deg = len(poly) - 1
+    deriv = [c * (deg - k) for k, c in enumerate(poly[:-1])]
+    square_free = _div(poly, _gcd(poly, deriv)) if deg > 1 else poly
+    n = len(square_free) - 1
+    if n == 0:
+        return True
+    chain = [square_free, [c * (n - k) for k, c in enumerate(square_free[:-1])]]
+    while len(chain[-1]) > 1:
+        r = _rem(chain[-2], chain[-1])
+        if not any(r):
+            break
+        chain.append([-c for c in r])
+    at_minus_inf = [p[0] * (-1) ** (len(p) - 1) for p in chain]
+    at_zero = [p[-1] for p in chain]
+    return _sign_changes(at_minus_inf) - _sign_changes(at_zero) == n
 
 
 def check_lambda(lam, *, where: str = "lambda") -> np.ndarray:
@@ -56,22 +105,29 @@ def check_lambda(lam, *, where: str = "lambda") -> np.ndarray:
         raise DesignError(f"{where} must be a list of m positive numbers, got {lam!r}") from None
     if arr.ndim != 1 or arr.size == 0:
         raise DesignError(f"{where} must be a list of m >= 1 numbers, got shape {arr.shape}")
-    bad = [(p + 1, v) for p, v in enumerate(arr) if not (math.isfinite(v) and v > 0)]
+    bad = [(p + 1, v) for p, v in enumerate(arr) if not math.isfinite(v)]
     if bad:
         p, v = bad[0]
-        raise DesignError(f"{where}: lambda_{p} = {v} must be a positive finite number")
+        raise DesignError(f"{where}: lambda_{p} = {v} must be a finite number")
     roots = lambda_roots(arr)
-    if not _roots_negative_real(roots):
+    if not _roots_negative_real(arr):
         shown = ", ".join(_fmt_root(r) for r in sorted(roots, key=lambda r: (r.real, r.imag)))
-        poly = " + ".join(
-            [f"s^{len(arr)}"]
-            + [f"{arr[p]:g} s^{p}" if p else f"{arr[p]:g}" for p in range(len(arr) - 1, -1, -1)]
-        )
+        poly = _poly_text(arr)
         raise DesignError(
             f"{where} = {arr.tolist()}: the roots of {poly} must all be negative real numbers "
             f"(eq. (2)), got {shown}"
         )
     return arr
+
+
+def _poly_text(lam: np.ndarray) -> str:
+    """``s^m + lambda_m s^{m-1} + ... + lambda_1`` with the numbers filled in."""
+    m = len(lam)
+    terms = [f"s^{m}" if m > 1 else "s"]
+    for p in range(m - 1, -1, -1):
+        power = "" if p == 0 else (" s" if p == 1 else f" s^{p}")
+        terms.append(f"{'-' if lam[p] < 0 else '+'} {abs(lam[p]):g}{power}")
+    return " ".join(terms)
 
 
 def _fmt_root(r: complex) -> str:

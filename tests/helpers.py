@@ -1,0 +1,57 @@
+"""Shared helpers of the test suite."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+import mascot
+from mascot._design._backstepping import AgentConstants
+
+
+def pack_state(layout: mascot.StateLayout, x, xi, k, zeta, theta_hat) -> jnp.ndarray:
+    """One agent's flat closed-loop state ``w`` from named parts (``k`` of the adaptive steps
+    only, ``theta_hat`` a list with one vector per adaptive step)."""
+    w = np.zeros(layout.size)
+    w[layout.x], w[layout.xi], w[layout.k], w[layout.zeta] = x, xi, k, zeta
+    for l, th in zip(layout.unknown_steps, theta_hat, strict=True):
+        w[layout.theta(l)] = th
+    return jnp.asarray(w)
+
+
+def constants(m, c, mu, rho, lam, gamma, is_root) -> AgentConstants:
+    f = lambda v: jnp.broadcast_to(jnp.asarray(v, float), (m,))  # noqa: E731
+    return AgentConstants(
+        c=f(c),
+        mu=f(mu),
+        rho=f(rho),
+        lam=f(lam),
+        gamma=jnp.asarray(float(gamma)),
+        is_root=jnp.asarray(float(is_root)),
+    )
+
+
+def mascot_control(
+    design, regressor, *, x, xi, k, theta_hat, zeta, t, s, c, mu, rho, lam, gamma, is_root=False
+) -> mascot.ControlSignals:
+    """mascot's controller for one agent at one instant, from named inputs."""
+    m = regressor.order
+    layout = design.layout(m, regressor.dim)
+    w = pack_state(layout, x, xi, k, zeta, theta_hat)
+    const = constants(m, c, mu, rho, lam, gamma, is_root)
+    return mascot.control(
+        design, layout, regressor, const, w, jnp.asarray(float(t)), jnp.asarray(float(s))
+    )
+
+
+def random_state(rng: np.random.Generator, m: int, p: int, known: int = 0, scale: float = 1.0):
+    """Random named inputs of one agent's controller."""
+    return {
+        "x": rng.normal(scale=scale, size=m),
+        "xi": rng.normal(scale=scale, size=m),
+        "k": rng.normal(scale=2.0, size=m - known),
+        "theta_hat": [rng.normal(size=(l - 1 - known) + p) for l in range(known + 1, m + 1)],
+        "zeta": rng.uniform(0.0, 1.0, size=m),
+        "t": float(rng.uniform(0.0, 40.0)),
+        "s": float(rng.normal(scale=2.0)),
+    }
