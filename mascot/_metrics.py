@@ -33,7 +33,8 @@ def metrics(
 
     - ``spread``: ``max_ij |y_i - y_j|`` initially and finally; ``settling_time``: the time after
       which the spread stays below ``band`` (default ``rel_band`` = 1% of the initial spread);
-    - ``peak_abs_u`` (per agent), ``peak_abs_x`` (per agent and step): over every accepted step;
+    - ``peak_abs_u`` (per agent), ``peak_abs_x`` (per agent and step): over every accepted step
+      and every output time;
     - ``final_abs_z`` (per agent and step) and ``all_finite`` over every saved signal;
     - in case C2, ``final_distance_to_root_gamma``: ``|y_i(t1) - gamma_root|`` per agent.
 
@@ -50,6 +51,10 @@ def metrics(
     finite = all(bool(np.all(np.isfinite(w))) for w in result.states) and all(
         bool(np.all(np.isfinite(ds[v].values))) for v in ("z", "alpha", "u")
     )
+    # Peaks over every accepted step, and over the output grid (the interpolant between steps
+    # may overshoot the step values slightly).
+    peak_u = np.maximum(result.peak_u, np.nanmax(np.abs(ds["u"].values), axis=0))
+    peak_x = np.maximum(result.peak_x, np.nanmax(np.abs(ds["x"].values), axis=0))
     out: dict[str, Any] = {
         "complete": result.complete,
         "message": result.message,
@@ -59,10 +64,10 @@ def metrics(
         "spread_reduction": initial / float(spread[-1]) if spread[-1] > 0 else None,
         "settling_band": band,
         "settling_time": settling_time(ts, spread, band),
-        "peak_abs_u": result.peak_u.tolist(),
-        "peak_abs_u_max": float(np.max(result.peak_u)),
-        "peak_abs_x": result.peak_x.tolist(),
-        "peak_abs_x_max_per_step": np.max(result.peak_x, axis=0).tolist(),
+        "peak_abs_u": peak_u.tolist(),
+        "peak_abs_u_max": float(np.max(peak_u)),
+        "peak_abs_x": peak_x.tolist(),
+        "peak_abs_x_max_per_step": np.max(peak_x, axis=0).tolist(),
         "final_abs_z": np.abs(ds["z"].values[-1]).tolist(),
         "all_finite": finite,
         "case": result.network.topology.case,

@@ -104,10 +104,14 @@ def _check_known_steps(design: BacksteppingDesign, agents: tuple[Agent, ...]) ->
 class _Group(eqx.Module):
     """Agents that share one structure (same regressor functions and dimensions), stacked."""
 
-    index: np.ndarray
+    index: tuple[int, ...] = eqx.field(static=True)  # 0-based agent numbers of the group
     agents: Agent
     const: AgentConstants
     layout: StateLayout = eqx.field(static=True)
+
+    @property
+    def idx(self) -> np.ndarray:
+        return np.asarray(self.index, dtype=np.int64)
 
 
 def _structure_key(agent: Agent):
@@ -116,7 +120,13 @@ def _structure_key(agent: Agent):
 
 
 def _stack(items):
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
+    def stack(*xs):
+        if any(isinstance(x, jax.core.Tracer) for x in xs):
+            return jnp.stack(xs)
+        # One host-side stack: jnp.stack of thousands of small arrays is very slow.
+        return jnp.asarray(np.stack([np.asarray(x) for x in xs]))
+
+    return jax.tree.map(stack, *items)
 
 
 class ClosedLoop(eqx.Module):
@@ -152,7 +162,7 @@ class ClosedLoop(eqx.Module):
             first = network.agents[members[0]]
             groups.append(
                 _Group(
-                    index=idx,
+                    index=tuple(int(i) for i in idx),
                     agents=_stack([network.agents[i] for i in members]),
                     const=const,
                     layout=network.design.layout(m, first.dim),
@@ -166,13 +176,23 @@ class ClosedLoop(eqx.Module):
         self.receivers = jnp.asarray(topo.receivers)
         self.weights = jnp.asarray(topo.weights)
 
+    def neighbour_sum(self, z: Float[Array, " n"]) -> Float[Array, " n"]:
+        """``sum_j a_ij z_j`` for an agent-ordered vector ``z``."""
+        return jax.ops.segment_sum(
+            self.weights * z[self.senders], self.receivers, num_segments=self.n
+        )
+
+    def adjacency(self) -> Float[Array, "n n"]:
+        """The dense ``(n, n)`` adjacency matrix (for the exact coupling of small networks)."""
+        return jnp.zeros((self.n, self.n)).at[self.receivers, self.senders].add(self.weights)
+
     @property
     def layouts(self) -> tuple[StateLayout, ...]:
         return tuple(g.layout for g in self.groups)
 
     @property
     def index(self) -> tuple[np.ndarray, ...]:
-        return tuple(np.asarray(g.index) for g in self.groups)
+        return tuple(g.idx for g in self.groups)
 
     # -- neighbour coupling ---------------------------------------------------------------
 
@@ -180,7 +200,7 @@ class ClosedLoop(eqx.Module):
         """``y_i = x_{i,1}`` of every agent, in agent order."""
         out = jnp.zeros(self.n, dtype=y[0].dtype)
         for g, w in zip(self.groups, y, strict=True):
-            out = out.at[g.index].set(w[..., 0])
+            out = out.at[g.idx].set(w[..., 0])
         return out
 
     def neighbour_sums(self, y: tuple[Array, ...]) -> tuple[Array, ...]:
@@ -189,7 +209,7 @@ class ClosedLoop(eqx.Module):
         s = jax.ops.segment_sum(
             self.weights * outs[self.senders], self.receivers, num_segments=self.n
         )
-        return tuple(s[g.index] for g in self.groups)
+        return tuple(s[g.idx] for g in self.groups)
 
     # -- one agent ------------------------------------------------------------------------
 
@@ -214,24 +234,56 @@ class ClosedLoop(eqx.Module):
             out.append(fn(g.agents, g.const, w, sg))
         return tuple(o[0] for o in out), tuple(o[1] for o in out)
 
-    def linearise(self, t, y):
+    def linearise(self, t, y, method: str = "autodiff"):
         """``f``, ``u``, the per-agent Jacobian blocks ``df_i/dw_i`` (neighbour outputs held
-        fixed) and ``df/dt``, each per group."""
+        fixed), ``df/dt`` and ``df_i/ds_i`` (the coupling: agent ``i`` hears the others only
+        through ``s_i``, so the full Jacobian is the blocks plus ``(df_i/ds_i) a_ij e_1^T``),
+        each per group.
+
+        ``method="autodiff"`` differentiates the closed loop (forward mode);
+        ``method="finite_difference"`` uses one-sided differences, all ``W + 1`` perturbed
+        evaluations of an agent batched into one call."""
         s = self.neighbour_sums(y)
-        fs, us, jacs, dts = [], [], [], []
+        fs, us, jacs, dts, dss = [], [], [], [], []
         for g, w, sg in zip(self.groups, y, s, strict=True):
+            if method == "autodiff":
 
-            def one(a, c, w_, s_, lay=g.layout):
-                def f(w__, t_):
-                    dw, u = self._agent_rhs(lay, a, c, w__, t_, s_)
-                    return dw, (dw, u)
+                def one(a, c, w_, s_, lay=g.layout):
+                    def f(w__, t_, s__):
+                        dw, u = self._agent_rhs(lay, a, c, w__, t_, s__)
+                        return dw, (dw, u)
 
-                (jw, jt), (dw, u) = jax.jacfwd(f, argnums=(0, 1), has_aux=True)(w_, t)
-                return dw, u, jw, jt
+                    (jw, jt, js), (dw, u) = jax.jacfwd(f, argnums=(0, 1, 2), has_aux=True)(
+                        w_, t, s_
+                    )
+                    return dw, u, jw, jt, js
 
-            dw, u, jw, jt = jax.vmap(one)(g.agents, g.const, w, sg)
-            fs.append(dw), us.append(u), jacs.append(jw), dts.append(jt)
-        return tuple(fs), tuple(us), tuple(jacs), tuple(dts)
+            elif method == "finite_difference":
+
+                def one(a, c, w_, s_, lay=g.layout):
+                    size = w_.shape[0]
+                    root_eps = jnp.sqrt(jnp.finfo(w_.dtype).eps)
+                    dwv = root_eps * jnp.maximum(jnp.abs(w_), 1.0)
+                    dt = root_eps * jnp.maximum(jnp.abs(t), 1.0)
+                    ds = root_eps * jnp.maximum(jnp.abs(s_), 1.0)
+                    ws = jnp.concatenate(
+                        [w_[None], w_[None] + jnp.diag(dwv), w_[None], w_[None]], axis=0
+                    )
+                    tv = jnp.full(size + 3, t).at[size + 1].add(dt)
+                    sv = jnp.full(size + 3, s_).at[size + 2].add(ds)
+                    fv, uv = jax.vmap(lambda ww, tt, ss: self._agent_rhs(lay, a, c, ww, tt, ss))(
+                        ws, tv, sv
+                    )
+                    jw = ((fv[1 : size + 1] - fv[0]) / dwv[:, None]).T
+                    jt = (fv[size + 1] - fv[0]) / dt
+                    js = (fv[size + 2] - fv[0]) / ds
+                    return fv[0], uv[0], jw, jt, js
+
+            else:
+                raise ValueError(f"method must be 'autodiff' or 'finite_difference': {method!r}")
+            dw, u, jw, jt, js = jax.vmap(one)(g.agents, g.const, w, sg)
+            fs.append(dw), us.append(u), jacs.append(jw), dts.append(jt), dss.append(js)
+        return tuple(fs), tuple(us), tuple(jacs), tuple(dts), tuple(dss)
 
     def signals(self, t, y) -> tuple[ControlSignals, ...]:
         """Every agent's :class:`ControlSignals` (per group) at one instant."""
@@ -253,6 +305,6 @@ class ClosedLoop(eqx.Module):
         shape[axis] = self.n
         out = jnp.zeros(shape, dtype=first.dtype)
         for g, a in zip(self.groups, per_group, strict=True):
-            idx = (slice(None),) * axis + (g.index,)
+            idx = (slice(None),) * axis + (g.idx,)
             out = out.at[idx].set(a)
         return out

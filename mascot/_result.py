@@ -105,7 +105,7 @@ class SimulationResult:
         shape = (self.ts.size, self.network.n) + parts[0].shape[2:]
         out = np.full(shape, np.nan)
         for g, p in zip(self.closed.groups, parts, strict=True):
-            out[:, np.asarray(g.index)] = p
+            out[:, g.idx] = p
         return out
 
     @property
@@ -150,8 +150,8 @@ class SimulationResult:
         alpha = np.full((T, n, m), np.nan)
         for g in self.closed.groups:
             sg = next(sig_by_group)
-            z[:, np.asarray(g.index)] = np.asarray(sg.z)
-            alpha[:, np.asarray(g.index)] = np.asarray(sg.alpha)
+            z[:, g.idx] = np.asarray(sg.z)
+            alpha[:, g.idx] = np.asarray(sg.alpha)
         k = self._gather(pad_k)
         dims3 = ("time", "agent", "step")
         data = {
@@ -205,9 +205,9 @@ def _locate(closed: ClosedLoop, flat: int) -> dict[str, Any]:
     if flat < 0:
         return {"agent": None, "signal": None}
     for g in closed.groups:
-        size = np.asarray(g.index).size * g.layout.size
+        size = g.idx.size * g.layout.size
         if flat < size:
             row, col = divmod(flat, g.layout.size)
-            return {"agent": int(np.asarray(g.index)[row]) + 1, "signal": g.layout.names()[col]}
+            return {"agent": int(g.idx[row]) + 1, "signal": g.layout.names()[col]}
         flat -= size
     return {"agent": None, "signal": None}

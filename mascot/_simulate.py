@@ -92,7 +92,7 @@ def initial_values(
     closed = ClosedLoop(network, gam)
     states = []
     for g in closed.groups:
-        lay, idx = g.layout, np.asarray(g.index)
+        lay, idx = g.layout, g.idx
         w = np.zeros((idx.size, lay.size))
         w[:, lay.x], w[:, lay.xi] = x0[idx], xi0[idx]
         w[:, lay.k] = k0[idx][:, lay.known :]

@@ -18,7 +18,8 @@ import jax.scipy.linalg as jsl
 from jaxtyping import Array, Float, Int
 
 from .._errors import MascotError
-from ._tableau import ROS34PW2, RosenbrockTableau
+from ._linalg import batched_inverse, batched_matvec
+from ._tableau import RODAS5P, RosenbrockTableau
 
 # Status codes of a run.
 RUNNING, DONE, MAX_STEPS, STEP_COLLAPSE, NON_FINITE = 0, 1, 2, 3, 4
@@ -47,9 +48,20 @@ def _check_tol(name: str, value, *, positive: bool = True) -> float:
     return float(value)
 
 
+EXACT_COUPLING_MAX_AGENTS = 400
+
+
 class RosenbrockW(AbstractSolver):
-    """Adaptive Rosenbrock-W method (default ROS34PW2: 4 stages, order 3(2), L-stable) with
-    per-agent Jacobian blocks, re-evaluated after every accepted step.
+    """Adaptive Rosenbrock method over per-agent Jacobian blocks.
+
+    Default tableau RODAS5P (Steinebach 2023: 8 stages, order 5(4), stiffly accurate, L-stable);
+    ``ROS34PW2`` (order 3(2)) is a true W-method that keeps its order with any Jacobian and
+    allows ``jacobian_every > 1`` (reuse the blocks over several steps). The blocks ``df_i/dw_i``
+    hold the neighbours' outputs fixed; ``jacobian`` picks ``"finite_difference"`` (default,
+    cheaper to compile) or ``"autodiff"``. ``coupling="exact"`` adds the neighbour coupling to
+    the linear solves (a capacitance system of size ``n``: the Jacobian is then exact),
+    ``"none"`` drops it (block-diagonal, right for W-methods and huge networks), ``"auto"``
+    takes ``"exact"`` up to ``EXACT_COUPLING_MAX_AGENTS`` agents.
 
     The error norm is the largest per-agent RMS of ``err / (atol + rtol |y|)``: every agent is
     integrated to the tolerance, however many agents the network has."""
@@ -57,10 +69,13 @@ class RosenbrockW(AbstractSolver):
     rtol: float = 1e-6
     atol: float = 1e-9
     max_steps: int = 500_000
+    jacobian_every: int = 1
+    jacobian: str = "finite_difference"
+    coupling: str = "auto"
     safety: float = 0.9
     min_factor: float = 0.2
     max_factor: float = 5.0
-    tableau: RosenbrockTableau = eqx.field(static=True, default=ROS34PW2)
+    tableau: RosenbrockTableau = eqx.field(static=True, default=RODAS5P)
 
     def __check_init__(self):
         _check_tol("rtol", self.rtol)
@@ -69,6 +84,16 @@ class RosenbrockW(AbstractSolver):
             raise MascotError(f"max_steps must be an int, got {self.max_steps!r}")
         if self.max_steps < 1:
             raise MascotError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.jacobian not in ("autodiff", "finite_difference"):
+            raise MascotError(
+                f"jacobian must be 'autodiff' or 'finite_difference', got {self.jacobian!r}"
+            )
+        if self.coupling not in ("auto", "exact", "none"):
+            raise MascotError(f"coupling must be 'auto', 'exact' or 'none', got {self.coupling!r}")
+        if isinstance(self.jacobian_every, bool) or not isinstance(self.jacobian_every, int):
+            raise MascotError(f"jacobian_every must be an int, got {self.jacobian_every!r}")
+        if self.jacobian_every < 1:
+            raise MascotError(f"jacobian_every must be >= 1, got {self.jacobian_every}")
 
 
 class LoopState(eqx.Module):
@@ -81,10 +106,12 @@ class LoopState(eqx.Module):
     t: Float[Array, ""]
     y: tuple[Array, ...]
     h: Float[Array, ""]
-    fresh: Array  # bool: f, jac, f_t belong to (t, y)
+    fresh: Array  # bool: f belongs to (t, y)
+    jac_age: Int[Array, ""]  # accepted steps since jac and f_t were evaluated
     f: tuple[Array, ...]
     jac: tuple[Array, ...]
     f_t: tuple[Array, ...]
+    f_s: tuple[Array, ...]  # df_i/ds_i
     t_prev: Float[Array, ""]
     y_prev: tuple[Array, ...]
     f_prev: tuple[Array, ...]
@@ -121,31 +148,37 @@ def initial_state(layouts, t0, y0, ts, atol: float, rtol: float) -> LoopState:
     zeros = tuple(jnp.zeros_like(a) for a in y0)
     jac = tuple(jnp.zeros(a.shape + a.shape[-1:], a.dtype) for a in y0)
     saved = tuple(jnp.full((ts.shape[0],) + a.shape, jnp.nan, dtype) for a in y0)
-    return jax.tree.map(lambda a: jnp.array(a, dtype=a.dtype), LoopState(
-        t=jnp.asarray(t0, dtype),
-        y=y0,
-        h=jnp.asarray(-1.0, dtype),  # chosen once f(t0, y0) is known
-        fresh=jnp.asarray(False),
-        f=zeros,
-        jac=jac,
-        f_t=zeros,
-        t_prev=jnp.asarray(t0, dtype),
-        y_prev=y0,
-        f_prev=zeros,
-        steps=jnp.asarray(0),
-        rejected=jnp.asarray(0),
-        rhs_evals=jnp.asarray(0),
-        jac_evals=jnp.asarray(0),
-        status=jnp.asarray(RUNNING),
-        worst=jnp.asarray(-1),
-        ts=ts,
-        saved=saved,
-        saved_upto=jnp.asarray(0),
-        peak_u=tuple(jnp.zeros(a.shape[:-1], dtype) for a in y0),
-        peak_x=tuple(
-            jnp.zeros(a.shape[:-1] + (lay.m,), dtype) for a, lay in zip(y0, layouts, strict=True)
+    return jax.tree.map(
+        lambda a: jnp.array(a, dtype=a.dtype),
+        LoopState(
+            t=jnp.asarray(t0, dtype),
+            y=y0,
+            h=jnp.asarray(-1.0, dtype),  # chosen once f(t0, y0) is known
+            fresh=jnp.asarray(False),
+            jac_age=jnp.asarray(10**9),
+            f=zeros,
+            jac=jac,
+            f_t=zeros,
+            f_s=zeros,
+            t_prev=jnp.asarray(t0, dtype),
+            y_prev=y0,
+            f_prev=zeros,
+            steps=jnp.asarray(0),
+            rejected=jnp.asarray(0),
+            rhs_evals=jnp.asarray(0),
+            jac_evals=jnp.asarray(0),
+            status=jnp.asarray(RUNNING),
+            worst=jnp.asarray(-1),
+            ts=ts,
+            saved=saved,
+            saved_upto=jnp.asarray(0),
+            peak_u=tuple(jnp.zeros(a.shape[:-1], dtype) for a in y0),
+            peak_x=tuple(
+                jnp.zeros(a.shape[:-1] + (lay.m,), dtype)
+                for a, lay in zip(y0, layouts, strict=True)
+            ),
         ),
-    ))
+    )
 
 
 def _hermite(theta, h, y0, f0, y1, f1):
@@ -165,11 +198,17 @@ def _where(pred, a, b):
 def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
     """Integrate from ``state.t`` to ``t_end`` (or until a failure), filling the output buffer.
 
-    ``problem`` provides ``rhs(t, y)``, ``linearise(t, y) -> (f, u, jac, f_t)`` and ``layouts``;
+    ``problem`` (a :class:`ClosedLoop`) provides ``rhs(t, y)``,
+    ``linearise(t, y, method) -> (f, u, jac, f_t, f_s)``, ``layouts``, ``scatter``, ``index``,
+    ``neighbour_sum`` and ``adjacency``;
     ``y`` is a tuple of ``(n_g, W_g)`` arrays and ``jac`` the matching ``(n_g, W_g, W_g)`` blocks.
     """
     tab = solver.tableau
     s = tab.stages
+    exact = solver.coupling == "exact" or (
+        solver.coupling == "auto" and problem.n <= EXACT_COUPLING_MAX_AGENTS
+    )
+    adjacency = problem.adjacency() if exact else None
     a_mat, c_mat = jnp.asarray(tab.a), jnp.asarray(tab.C)
 
     def scaled(e, y, y_new):
@@ -185,13 +224,19 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
     def refresh(st: LoopState) -> LoopState:
         """Vector field, Jacobian blocks and peaks at a new point; fill the output times."""
         due = ~st.fresh
+        due_jac = due & (st.jac_age >= solver.jacobian_every)
         no_u = tuple(jnp.zeros(a.shape[:-1], a.dtype) for a in st.y)
-        f, u, jac, f_t = jax.lax.cond(
-            due,
-            lambda: problem.linearise(st.t, st.y),
-            lambda: (st.f, no_u, st.jac, st.f_t),
+
+        def field_only():
+            f, u = problem.rhs_and_control(st.t, st.y)
+            return f, u, st.jac, st.f_t, st.f_s
+
+        f, u, jac, f_t, f_s = jax.lax.cond(
+            due_jac,
+            lambda: problem.linearise(st.t, st.y, solver.jacobian),
+            lambda: jax.lax.cond(due, field_only, lambda: (st.f, no_u, st.jac, st.f_t, st.f_s)),
         )
-        ok = _finite((f, jac, f_t))
+        ok = _finite((f, jac, f_t, f_s))
         first = st.h < 0
         # Starting step (Hairer, Norsett & Wanner I, II.4, first part).
         sc = tuple(solver.atol + solver.rtol * jnp.abs(a) for a in st.y)
@@ -225,6 +270,7 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
                 q.f,
                 q.jac,
                 q.f_t,
+                q.f_s,
                 q.h,
                 q.status,
                 q.worst,
@@ -234,6 +280,7 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
                 q.peak_x,
                 q.rhs_evals,
                 q.jac_evals,
+                q.jac_age,
             ),
             st,
             (
@@ -241,6 +288,7 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
                 f,
                 jac,
                 f_t,
+                f_s,
                 jnp.where(first, h0, st.h),
                 jnp.where(ok, st.status, NON_FINITE),
                 jnp.where(ok, st.worst, _flat_worst((f, f_t))),
@@ -249,19 +297,39 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
                 peak_u,
                 peak_x,
                 st.rhs_evals + due,
-                st.jac_evals + due,
+                st.jac_evals + due_jac,
+                jnp.where(due_jac, 1, st.jac_age + due),
             ),
         )
 
     def attempt(st: LoopState, h):
         eye = [jnp.eye(j.shape[-1], dtype=j.dtype) for j in st.jac]
-        lus = [
-            jax.vmap(jsl.lu_factor)(e / (h * tab.gamma) - j)
-            for e, j in zip(eye, st.jac, strict=True)
+        inverses = [
+            batched_inverse(e / (h * tab.gamma) - j) for e, j in zip(eye, st.jac, strict=True)
         ]
 
-        def solve(rhs):
-            return tuple(jax.vmap(jsl.lu_solve)(lu, r) for lu, r in zip(lus, rhs, strict=True))
+        def block_solve(rhs):
+            return tuple(batched_matvec(mi, r) for mi, r in zip(inverses, rhs, strict=True))
+
+        if exact:
+            # (M_D - B A C) x = r with M_D the blocks, B = df/ds, C picks y = x_1: solve the
+            # n x n capacitance system (I - diag(q) A) z = C M_D^-1 r for z = C x.
+            p_vec = block_solve(st.f_s)
+            q = problem.scatter([pv[:, 0] for pv in p_vec])
+            K = jnp.eye(q.shape[0], dtype=q.dtype) - q[:, None] * adjacency
+            k_lu = jsl.lu_factor(K)
+
+            def solve(rhs):
+                v = block_solve(rhs)
+                z = jsl.lu_solve(k_lu, problem.scatter([a[:, 0] for a in v]))
+                az = problem.neighbour_sum(z)
+                return tuple(
+                    a + pv * az[idx][:, None]
+                    for a, pv, idx in zip(v, p_vec, problem.index, strict=True)
+                )
+
+        else:
+            solve = block_solve
 
         def stage_rhs(i, us, fi):
             corr = tuple(jnp.tensordot(c_mat[i], u, axes=1) / h for u in us)

@@ -1,0 +1,58 @@
+"""Networks of other orders and graphs: m = 1 and m = 3 reach consensus."""
+
+import jax.numpy as jnp
+import numpy as np
+
+import mascot
+
+
+def first_order_agent(i):
+    reg = mascot.FunctionRegressor([lambda x: jnp.stack([jnp.sin(x[0]), x[0]])], dim=2)
+    return mascot.Agent(
+        reg,
+        gains=[(-1) ** i * (0.5 + 0.2 * i)],
+        theta=[0.5, -0.3 * i],
+        disturbance=mascot.Sinusoid([0.2 * i]),
+    )
+
+
+def test_first_order_network_converges():
+    topo = mascot.ring(4)
+    net = mascot.Network(
+        topo,
+        [first_order_agent(i) for i in range(1, 5)],
+        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
+        mascot.ReferenceGenerator([1.0]),
+    )
+    x0 = np.array([[1.0], [-1.0], [0.5], [2.0]])
+    r = mascot.simulate(net, 20.0, x0)
+    assert r.complete
+    assert r.spread[-1] < r.spread[0] / 100
+
+
+def test_first_order_rooted_network_converges_to_gamma():
+    topo = mascot.star(4)
+    net = mascot.Network(
+        topo,
+        [first_order_agent(i) for i in range(1, 5)],
+        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
+        mascot.ReferenceGenerator([1.0], root_gamma=0.3),
+    )
+    r = mascot.simulate(net, 20.0, np.array([[1.0], [-1.0], [0.5], [2.0]]))
+    assert np.all(np.abs(r.y[-1] - 0.3) < 0.02)
+
+
+def test_third_order_network_converges():
+    topo = mascot.Topology.from_edges([(1, 2), (2, 3), (3, 1)])
+    agents = [mascot.third_order_agent(i) for i in range(1, 4)]
+    net = mascot.Network(
+        topo,
+        agents,
+        mascot.BacksteppingDesign(3.0, 0.5, 1.0),
+        mascot.ReferenceGenerator(mascot.binomial_lambda(3)),
+    )
+    x0 = np.array([[0.6, 0.0, 0.0], [-0.4, 0.1, 0.0], [0.2, 0.0, 0.0]])
+    r = mascot.simulate(net, 15.0, x0)
+    assert r.complete
+    assert r.spread[-1] < r.spread[0] / 20
+    assert mascot.metrics(r)["all_finite"]
