@@ -1,0 +1,82 @@
+"""`mascot reproduce` and `mascot run` as a user runs them."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from mascot._cli import main
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro") / "results"
+    code = main(["reproduce", "--out", str(out), "--t1", "2", "--seed", "3", "--quiet",
+                 "--cases", "example2", "example1_s2"])
+    assert code == 0
+    return out
+
+
+@pytest.mark.parametrize("case", ["example2", "example1_s2"])
+def test_reproduce_writes_every_output(reproduced, case):
+    d = reproduced / case
+    names = {p.name for p in d.iterdir()}
+    for f in ("trajectory.nc", "metrics.json", "scenario.toml", "x1.png", "x2.png", "spread.png",
+              "controls.png", "nussbaum.png", "topology.png", "states.png"):
+        assert f in names, f
+    assert not [p for p in reproduced.parent.iterdir() if p.name.startswith(".")]  # no temp dirs
+    with xr.open_dataset(d / "trajectory.nc", decode_timedelta=False) as ds:
+        assert ds["time"].values[0] == 0.0 and ds["time"].values[-1] == pytest.approx(2.0)
+        assert list(ds["agent"].values) == [1, 2, 3, 4, 5]
+        assert list(ds["step"].values) == [1, 2]
+        for v in ("x", "xi", "z", "k", "zeta"):
+            assert ds[v].dims == ("time", "agent", "step"), v
+        assert ds["u"].dims == ("time", "agent") and ds["spread"].dims == ("time",)
+        assert "mascot_version" in ds.attrs and "[graph]" in ds.attrs["scenario"]
+        assert ds.attrs["steps"] > 0 and ds.attrs["rhs_evaluations"] > ds.attrs["steps"]
+        spread = ds["spread"].values
+        y = ds["x"].sel(step=1).values
+        np.testing.assert_allclose(spread, y.max(axis=1) - y.min(axis=1))
+    m = json.loads((d / "metrics.json").read_text())
+    assert m["t1"] == 2.0 and m["seed"] == 3 and m["complete"] is True
+    assert m["spread_final"] < m["spread_initial"]
+    for key in ("settling_time", "peak_abs_u", "peak_abs_x", "final_abs_z", "all_finite", "solver",
+                "wall_time_s", "random_initial_values"):
+        assert key in m
+    if case == "example1_s2":
+        assert "root_gamma" in m["random_initial_values"]
+        assert len(m["final_distance_to_root_gamma"]) == 5
+
+
+def test_scenario_file_reruns_to_the_same_trajectories(reproduced, tmp_path):
+    src = reproduced / "example1_s2"
+    out = tmp_path / "again"
+    assert main(["run", str(src / "scenario.toml"), "--out", str(out), "--quiet"]) == 0
+    with xr.open_dataset(src / "trajectory.nc") as a, xr.open_dataset(out / "trajectory.nc") as b:
+        np.testing.assert_array_equal(a["x"].values, b["x"].values)
+        np.testing.assert_array_equal(a["u"].values, b["u"].values)
+
+
+def test_existing_results_are_refused_without_force(reproduced, capsys):
+    before = sorted(p.name for p in (reproduced / "example2").iterdir())
+    code = main(["reproduce", "--out", str(reproduced), "--t1", "2", "--quiet",
+                 "--cases", "example2"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "example2" in err and "--force" in err or "force" in err
+    assert sorted(p.name for p in (reproduced / "example2").iterdir()) == before
+
+
+def test_bad_arguments_give_one_line_and_exit_2(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "mascot._cli", "reproduce", "--out", str(tmp_path / "r"),
+         "--t1", "-1"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "--t1" in proc.stderr
+    assert not (tmp_path / "r").exists()
