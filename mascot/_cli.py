@@ -26,6 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="results", help="output folder (default: results)")
     r.add_argument("--t1", type=float, default=30.0, help="final time in s (default: 30)")
     r.add_argument("--seed", type=int, default=0, help="seed of the random initial values")
+    r.add_argument("--rtol", type=float, help="solver relative tolerance (default 3e-9)")
+    r.add_argument("--atol", type=float, help="solver absolute tolerance (default 1e-10)")
     r.add_argument("--cases", nargs="+", metavar="CASE", help="a subset of the cases to run")
     r.add_argument("--force", action="store_true", help="replace existing results")
     r.add_argument("--quiet", action="store_true", help="no progress display")
@@ -34,13 +36,28 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument("--force", action="store_true", help="replace existing results")
     run.add_argument("--quiet", action="store_true", help="no progress display")
+    chk = sub.add_parser(
+        "check",
+        help="validate a scenario file without simulating and report the paper's assumptions",
+    )
+    chk.add_argument("scenario", help="the scenario TOML file")
+    ini = sub.add_parser("init", help="write a commented scenario template to edit")
+    ini.add_argument("file", help="the scenario file to write")
+    ini.add_argument(
+        "--example",
+        default="custom",
+        metavar="NAME",
+        help="start from a shipped scenario (custom, example1_s1, example1_s2, example2, "
+        "third_order, random_network, leader_star; default: custom, a commented template)",
+    )
+    ini.add_argument("--force", action="store_true", help="replace an existing file")
     return p
 
 
 def _console():
     from rich.console import Console
 
-    return Console(stderr=True, highlight=False)
+    return Console(stderr=True, highlight=False, soft_wrap=True)  # one message, one line
 
 
 class _Progress:
@@ -173,7 +190,7 @@ def _cmd_reproduce(args) -> int:
         check_output_dir(out / c, force=args.force)
     rows, status = [], EXIT_OK
     for c in cases:
-        scenario = paper_scenario(c, t1=args.t1, seed=args.seed)
+        scenario = paper_scenario(c, t1=args.t1, seed=args.seed, rtol=args.rtol, atol=args.atol)
         summary, result = _simulate_and_write(
             scenario, out / c, force=args.force, quiet=args.quiet, extra={"case_name": c}
         )
@@ -204,12 +221,75 @@ def _cmd_run(args) -> int:
     return EXIT_OK
 
 
+def _enable_compilation_cache() -> None:
+    """Keep compiled programs on disk (``$MASCOT_CACHE_DIR`` or ``~/.cache/mascot/jax``) so that
+    later runs of the same kind of network skip JAX compilation. ``MASCOT_CACHE_DIR=off``
+    disables it."""
+    import os
+
+    import jax
+
+    where = os.environ.get("MASCOT_CACHE_DIR", os.path.join("~", ".cache", "mascot", "jax"))
+    if where.lower() in ("off", "0", "none", ""):
+        return
+    try:
+        path = Path(where).expanduser()
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+def _cmd_check(args) -> int:
+    from ._scenario._check import check_scenario
+
+    report = check_scenario(args.scenario)
+    sys.stdout.write(report.text)
+    return EXIT_OK if report.ok else EXIT_ASSUMPTION
+
+
+def _cmd_init(args) -> int:
+    import os
+    import tempfile
+
+    from ._errors import MascotError
+    from ._scenario._templates import example_text
+
+    text = example_text(args.example)
+    target = Path(args.file)
+    if target.is_dir():
+        raise MascotError(f"{target}: is a folder; give the path of the scenario file to write")
+    if target.exists() and not args.force:
+        raise MascotError(f"{target}: exists; choose another name or pass --force to replace it")
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise MascotError(f"{target}: the folder {parent} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as err:
+        raise MascotError(f"{target}: cannot write: {err.strerror}") from None
+    print(f"wrote {target} (from {args.example}); next: mascot check {target}", file=sys.stderr)
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from ._errors import MascotError
 
+    _enable_compilation_cache()
+
     try:
-        return {"reproduce": _cmd_reproduce, "run": _cmd_run}[args.command](args)
+        commands = {"reproduce": _cmd_reproduce, "run": _cmd_run}
+        commands |= {"check": _cmd_check, "init": _cmd_init}
+        return commands[args.command](args)
     except MascotError as err:
         print(f"mascot: error: {err}", file=sys.stderr)
         return EXIT_INPUT

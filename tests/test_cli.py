@@ -15,7 +15,7 @@ from mascot._cli import main
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro") / "results"
     code = main(["reproduce", "--out", str(out), "--t1", "2", "--seed", "3", "--quiet",
-                 "--cases", "example2", "example1_s2"])
+                 "--rtol", "1e-6", "--atol", "1e-9", "--cases", "example2", "example1_s2"])
     assert code == 0
     return out
 
@@ -63,7 +63,7 @@ def test_scenario_file_reruns_to_the_same_trajectories(reproduced, tmp_path):
 def test_existing_results_are_refused_without_force(reproduced, capsys):
     before = sorted(p.name for p in (reproduced / "example2").iterdir())
     code = main(["reproduce", "--out", str(reproduced), "--t1", "2", "--quiet",
-                 "--cases", "example2"])
+                 "--rtol", "1e-6", "--cases", "example2"])
     assert code == 2
     err = capsys.readouterr().err
     assert "example2" in err and "--force" in err or "force" in err

@@ -6,10 +6,17 @@ import pytest
 import mascot
 
 
+# Consensus is a property of the closed loop, not of the integration accuracy: these runs use
+# rtol = 1e-6 to fit the suite's time budget. The accuracy of the default tolerances is checked
+# on its own in test_default_tolerances_agree_with_100x_tighter.
+CONSENSUS_SOLVER = mascot.RosenbrockW(rtol=1e-6, atol=1e-9)
+
+
 @pytest.fixture(scope="module", params=mascot.PAPER_CASES)
 def case(request):
     sc = mascot.paper_scenario(request.param, t1=30.0, seed=0)
-    return sc, sc.simulate()
+    r = mascot.simulate(sc.network, sc.t1, sc.x0, xi0=sc.xi0, ts=sc.ts, solver=CONSENSUS_SOLVER)
+    return sc, r
 
 
 def test_consensus_at_30_s(case):
@@ -54,7 +61,9 @@ def test_example1_vessels_have_mixed_gain_signs():
 
 
 def test_default_tolerances_agree_with_100x_tighter():
-    sc = mascot.paper_scenario("example2", t1=30.0)
+    # Example 2's transient (the Nussbaum search, t < 5 s) is where errors are made; 10 s
+    # covers it.
+    sc = mascot.paper_scenario("example2", t1=10.0)
     solver = sc.solver
     tight = mascot.RosenbrockW(
         rtol=solver.rtol / 100,

@@ -64,11 +64,17 @@ class RosenbrockW(AbstractSolver):
     takes ``"exact"`` up to ``EXACT_COUPLING_MAX_AGENTS`` agents.
 
     The error norm is the largest per-agent RMS of ``err / (atol + rtol |y|)``: every agent is
-    integrated to the tolerance, however many agents the network has."""
+    integrated to the tolerance, however many agents the network has.
 
-    rtol: float = 1e-6
-    atol: float = 1e-9
-    max_steps: int = 500_000
+    The default tolerances are tight on purpose: while a Nussbaum gain searches for the sign of
+    an unknown gain the closed loop is briefly unstable and amplifies local errors about a
+    thousandfold, so ``rtol = 1e-6`` leaves errors near ``1e-3`` in the paper's transients.
+    With ``rtol = 3e-9, atol = 1e-10`` Example 2 agrees with a run at 100x tighter tolerances to
+    better than ``1e-5`` in every state."""
+
+    rtol: float = 3e-9
+    atol: float = 1e-10
+    max_steps: int = 1_000_000
     jacobian_every: int = 1
     jacobian: str = "finite_difference"
     coupling: str = "auto"
