@@ -47,6 +47,7 @@ from ._io import write_results as write_results
 from ._library import example2_agent as example2_agent
 from ._library import norrbin_parameters as norrbin_parameters
 from ._library import norrbin_vessel as norrbin_vessel
+from ._library import third_order_agent as third_order_agent
 from ._metrics import metrics as metrics
 from ._metrics import settling_time as settling_time
 from ._network import ClosedLoop as ClosedLoop
@@ -67,10 +68,19 @@ from ._reference import binomial_lambda as binomial_lambda
 from ._reference import check_lambda as check_lambda
 from ._reference import lambda_roots as lambda_roots
 from ._result import SimulationResult as SimulationResult
+from ._scenario._check import CheckReport as CheckReport
+from ._scenario._check import check_scenario as check_scenario
+from ._scenario._models import ExpressionDisturbance as ExpressionDisturbance
+from ._scenario._models import ExpressionEpsilon as ExpressionEpsilon
+from ._scenario._models import ExpressionRegressor as ExpressionRegressor
+from ._scenario._models import expression_agent as expression_agent
 from ._scenario._scenario import Scenario as Scenario
 from ._scenario._spec import load_scenario as load_scenario
 from ._scenario._spec import scenario_from_dict as scenario_from_dict
 from ._scenario._spec import scenario_from_text as scenario_from_text
+from ._scenario._spec import spec_to_toml as spec_to_toml
+from ._scenario._templates import example_names as example_names
+from ._scenario._templates import example_text as example_text
 from ._simulate import simulate as simulate
 from ._solver._rosenbrock import AbstractSolver as AbstractSolver
 from ._solver._rosenbrock import RosenbrockW as RosenbrockW

@@ -1,30 +1,31 @@
-"""Built-in agent models: the two examples of the paper's simulation study (Section IV)."""
+"""Built-in agent models: the two examples of the paper's simulation study (Section IV).
+
+Each is a named expression template (:mod:`mascot._scenario._templates`), the very model a
+scenario file writes with ``phi``, ``gains``, ``theta``, ``tau`` and ``parameters``, so an agent
+built here and one read from a scenario file are the same computation.
+"""
 
 from __future__ import annotations
 
 import math
 
-import jax.numpy as jnp
-
-from ._agent import Agent, FunctionRegressor, Sinusoid
+from ._agent import Agent
 from ._errors import ModelError
+from ._scenario._models import resolve_models
+from ._scenario._templates import agent_template
+
+
+def _from_template(kind: str, i: int, parameters: dict[str, float] | None = None) -> Agent:
+    entry = agent_template(kind)
+    if parameters:
+        entry["parameters"] = {**entry.get("parameters", {}), **parameters}
+    return resolve_models(entry, [i], where=kind).agents()[0]
 
 
 def _check_index(name: str, i) -> int:
     if isinstance(i, bool) or not isinstance(i, int) or i < 1:
         raise ModelError(f"{name}: the agent index i must be an int >= 1, got {i!r}")
     return i
-
-
-def _zero_phi1(x):
-    return jnp.zeros(2, x.dtype)
-
-
-def _norrbin_phi2(x):
-    return jnp.stack([x[1], x[1] ** 3])
-
-
-NORRBIN_REGRESSOR = FunctionRegressor((_zero_phi1, _norrbin_phi2), dim=2)
 
 
 def norrbin_parameters(i: int) -> dict[str, float]:
@@ -66,24 +67,10 @@ def norrbin_vessel(
             f"norrbin_vessel: T and M must be nonzero (g_2 = M/T), got T={values['T']}, "
             f"M={values['M']}"
         )
-    Wv, Mv, Tv, rv = values["W"], values["M"], values["T"], values["rho"]
-    return Agent(
-        NORRBIN_REGRESSOR,
-        gains=[1.0, Mv / Tv],
-        theta=[-1.0 / Tv, -Wv / Tv],
-        disturbance=Sinusoid([0.0, rv / Tv], frequency=1.0, phase=[0.0, math.pi / 2]),
-    )
-
-
-def _cos_phi1(x):
-    return jnp.cos(x[:1])
-
-
-def _example2_phi2(x):
-    return x[:1] * jnp.sin(x[1:2])
-
-
-EXAMPLE2_REGRESSOR = FunctionRegressor((_cos_phi1, _example2_phi2), dim=1)
+    overrides = {
+        k: float(v) for k, v in (("W", W), ("M", M), ("T", T), ("rho", rho)) if v is not None
+    }
+    return _from_template("norrbin_vessel", 1 if i is None else i, overrides)
 
 
 def example2_agent(i: int) -> Agent:
@@ -91,30 +78,10 @@ def example2_agent(i: int) -> Agent:
     ``g = [1.1 - 0.1 i, (-1)^i (0.5 + 0.1 i)]``, ``theta = 1 - 0.1 i``,
     ``tau = [(0.6 - 0.1 i) sin t, 0.1 i cos t]``."""
     i = _check_index("example2_agent", i)
-    return Agent(
-        EXAMPLE2_REGRESSOR,
-        gains=[1.1 - 0.1 * i, (-1) ** i * (0.5 + 0.1 * i)],
-        theta=[1.0 - 0.1 * i],
-        disturbance=Sinusoid([0.6 - 0.1 * i, 0.1 * i], frequency=1.0, phase=[0.0, math.pi / 2]),
-    )
+    return _from_template("example2", i)
 
 
 AGENT_KINDS = {"norrbin_vessel": norrbin_vessel, "example2": example2_agent}
-
-
-def _third_phi1(x):
-    return jnp.cos(x[:1])
-
-
-def _third_phi2(x):
-    return x[:1] * jnp.sin(x[1:2])
-
-
-def _third_phi3(x):
-    return x[1:2] * jnp.cos(x[2:3])
-
-
-THIRD_ORDER_REGRESSOR = FunctionRegressor((_third_phi1, _third_phi2, _third_phi3), dim=1)
 
 
 def third_order_agent(i: int) -> Agent:
@@ -123,12 +90,7 @@ def third_order_agent(i: int) -> Agent:
     ``g = [1.1 - 0.1 i, 1 + 0.05 i, (-1)^i (0.5 + 0.1 i)]``,
     ``tau = [0.2 sin t, 0.1 cos t, 0.05 i sin t]``."""
     i = _check_index("third_order_agent", i)
-    return Agent(
-        THIRD_ORDER_REGRESSOR,
-        gains=[1.1 - 0.1 * i, 1.0 + 0.05 * i, (-1) ** i * (0.5 + 0.1 * i)],
-        theta=[1.0 - 0.1 * i],
-        disturbance=Sinusoid([0.2, 0.1, 0.05 * i], frequency=1.0, phase=[0.0, math.pi / 2, 0.0]),
-    )
+    return _from_template("third_order", i)
 
 
 AGENT_KINDS["third_order"] = third_order_agent

@@ -55,3 +55,29 @@ def random_state(rng: np.random.Generator, m: int, p: int, known: int = 0, scale
         "t": float(rng.uniform(0.0, 40.0)),
         "s": float(rng.normal(scale=2.0)),
     }
+
+
+# -- scenario files -----------------------------------------------------------------------------
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+BAD_SCENARIOS = ROOT / "tests" / "bad_scenarios"
+
+
+def scenario_document(name: str, **changes) -> dict:
+    """The parsed document of the shipped scenario ``name`` with top-level keys replaced."""
+    import tomllib
+
+    data = tomllib.loads((SCENARIOS / f"{name}.toml").read_text(encoding="utf-8"))
+    data.update(changes)
+    return data
+
+
+def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    """``mascot ARGV`` in this process: (exit code, stdout, stderr)."""
+    from mascot._cli import main
+
+    capsys.readouterr()
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
