@@ -154,7 +154,7 @@ def _summary_table(rows: list[dict[str, Any]]) -> None:
         "wall time [s]",
         "status",
     ):
-        table.add_column(col, justify="right" if col != "case" else "left")
+        table.add_column(col, justify="right" if col != "case" else "left", no_wrap=col == "case")
     for r in rows:
         st = r["settling_time"]
         table.add_row(

@@ -52,7 +52,8 @@ def test_third_order_network_converges():
         mascot.ReferenceGenerator(mascot.binomial_lambda(3)),
     )
     x0 = np.array([[0.6, 0.0, 0.0], [-0.4, 0.1, 0.0], [0.2, 0.0, 0.0]])
-    r = mascot.simulate(net, 15.0, x0)
+    # consensus, not integration accuracy, is under test: a looser tolerance keeps it quick
+    r = mascot.simulate(net, 15.0, x0, solver=mascot.RosenbrockW(rtol=1e-6, atol=1e-9))
     assert r.complete
     assert r.spread[-1] < r.spread[0] / 20
     assert mascot.metrics(r)["all_finite"]
