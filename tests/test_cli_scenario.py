@@ -187,7 +187,7 @@ def test_ctrl_c_during_the_simulation_writes_nothing(tmp_path, capsys, monkeypat
 
 
 def test_a_run_stopped_by_max_steps_keeps_partial_results(tmp_path, capsys):
-    text = QUICK.replace("atol = 1e-9\n", "atol = 1e-9\nmax_steps = 60\n")
+    text = QUICK.replace("atol = 1e-10\n", "atol = 1e-10\nmax_steps = 60\n")
     assert text != QUICK
     out = tmp_path / "out"
     code, stdout, err = run_cli(["run", write(tmp_path, text), "--out", out, "--quiet"], capsys)
