@@ -79,7 +79,7 @@ def test_every_example_loads_and_its_assumptions_hold(name):
 
 def test_check_reports_the_paper_cases():
     s1 = check_document(scenario_document("example1_s1"), source="s1").text
-    assert "case C1" in s1 and "roots -1, -1" in s1 and "gamma_i      1: 1, 2: 1, 3: 1" in s1
+    assert "case C1" in s1 and "roots -1 (x2)" in s1 and "gamma_i      1: 1, 2: 1, 3: 1" in s1
     assert "n = 5, order m = 2, dim(theta) = 2" in s1
     assert "ODE states   45 (9 per agent)" in s1
     s2 = check_document(scenario_document("example1_s2"), source="s2").text

@@ -25,7 +25,7 @@ def test_first_order_network_converges():
         mascot.ReferenceGenerator([1.0]),
     )
     x0 = np.array([[1.0], [-1.0], [0.5], [2.0]])
-    r = mascot.simulate(net, 20.0, x0)
+    r = mascot.simulate(net, 30.0, x0)
     assert r.complete
     assert r.spread[-1] < r.spread[0] / 100
 

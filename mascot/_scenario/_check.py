@@ -18,7 +18,6 @@ import numpy as np
 
 from .._epsilon import ExponentialDecay, RationalDecay
 from .._errors import MascotError
-from .._reference import lambda_roots
 from ._models import ResolvedModels
 from ._spec import (
     ASSUMPTION_1,
@@ -27,9 +26,8 @@ from ._spec import (
     THEOREM_1,
     Finding,
     ResolvedScenario,
-    _fmt_root,
     _polynomial,
-    _root_key,
+    format_roots,
     read_document,
     resolve_scenario,
 )
@@ -186,9 +184,7 @@ def _lambda_lines(r: ResolvedScenario, row) -> None:
         if not any(np.array_equal(lam, d) for d in distinct):
             distinct.append(lam)
     for k, lam in enumerate(distinct[:3]):
-        roots = sorted(lambda_roots(lam), key=_root_key)
-        shown = ", ".join(_fmt_root(x) for x in roots)
-        row("lambda" if k == 0 else "", f"{_polynomial(lam)}: roots {shown}")
+        row("lambda" if k == 0 else "", f"{_polynomial(lam)}: roots {format_roots(lam)}")
     if len(distinct) > 3:
         row("", f"... ({len(distinct)} distinct lambda rows)")
 

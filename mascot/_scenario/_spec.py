@@ -408,7 +408,13 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     solver = _solver(ctx, data)
     spec["name"] = name
     spec["output"] = out_spec
-    spec["solver"] = {"rtol": solver.rtol, "atol": solver.atol, "max_steps": solver.max_steps}
+    spec["solver"] = {
+        "rtol": solver.rtol,
+        "atol": solver.atol,
+        "max_steps": solver.max_steps,
+        "jacobian": solver.jacobian,
+        "coupling": solver.coupling,
+    }
     return ResolvedScenario(
         source=source,
         name=name,
@@ -994,7 +1000,7 @@ def _design(ctx, data, m: int, n: int, constants, t1, failures):
         try:
             check_lambda(row, where=where)
         except MascotError:
-            roots = ", ".join(_fmt_root(r) for r in sorted(lambda_roots(row), key=_root_key))
+            roots = format_roots(row)
             failures.append(
                 Finding(
                     LAMBDA_ROOTS,
@@ -1043,6 +1049,24 @@ def _fmt_root(r: complex) -> str:
     return f"{r.real:.6g}{r.imag:+.6g}j"
 
 
+def format_roots(lam) -> str:
+    """The roots of the lambda polynomial for reading: a k-fold root, which rounding spreads
+    into a small cluster, is shown once with its multiplicity, e.g. ``-1 (x3)``."""
+    remaining = sorted(lambda_roots(lam), key=_root_key)
+    shown = []
+    while remaining:
+        r0 = remaining.pop(0)
+        scale = 1e-3 * max(1.0, abs(r0))
+        cluster = [r0] + [r for r in remaining if abs(r - r0) <= scale]
+        remaining = [r for r in remaining if abs(r - r0) > scale]
+        mean = complex(np.mean(cluster))
+        if len(cluster) > 1 and abs(mean.imag) <= scale:
+            mean = complex(round(mean.real, 6), 0.0)
+        text = _fmt_root(mean)
+        shown.append(text if len(cluster) == 1 else f"{text} (x{len(cluster)})")
+    return ", ".join(shown)
+
+
 def _polynomial(lam) -> str:
     m = len(lam)
     text = f"s^{m}" if m > 1 else "s"
@@ -1058,13 +1082,19 @@ def _polynomial(lam) -> str:
 
 def _solver(ctx, data) -> RosenbrockW:
     s = _table(ctx, data, "solver", "")
-    _unknown(ctx, s, ("rtol", "atol", "max_steps"), "solver")
-    kw = {}
+    choices = {"jacobian": ("finite_difference", "autodiff"), "coupling": ("auto", "exact", "none")}
+    _unknown(ctx, s, ("rtol", "atol", "max_steps", *choices), "solver")
+    kw: dict[str, Any] = {}
     for key in ("rtol", "atol"):
         if key in s:
             kw[key] = float(_number(ctx, s[key], f"solver.{key}", positive=True))
     if "max_steps" in s:
         kw["max_steps"] = _number(ctx, s["max_steps"], "solver.max_steps", integer=True, minimum=1)
+    for key, valid in choices.items():
+        if key in s:
+            if s[key] not in valid:
+                ctx.fail(f"solver.{key}", f"is {_show(s[key])}; one of {', '.join(valid)}")
+            kw[key] = s[key]
     try:
         return RosenbrockW(**kw)
     except MascotError as err:
