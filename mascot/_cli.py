@@ -108,9 +108,12 @@ def _simulate_and_write(scenario, out: Path, *, force: bool, quiet: bool, extra:
     text = scenario.to_toml()
     ds.attrs.update({"scenario": text, "mascot_version": __version__, "case": scenario.name})
     summary = compute_metrics(result, dataset=ds)
-    ds.attrs["settling_band"] = summary["settling_band"]
     topo = scenario.network.topology
-    figures = figures_for(ds, n=topo.n, edges=topo.edges(), roots=topo.roots)
+    if ds.sizes["time"] > 0:
+        ds.attrs["settling_band"] = summary["settling_band"]
+        figures = figures_for(ds, n=topo.n, edges=topo.edges(), roots=topo.roots)
+    else:  # the run failed before its first output time: data and metrics, no figures
+        figures = {}
     summary.update(extra)
     summary.update(
         {
@@ -159,7 +162,7 @@ def _summary_table(rows: list[dict[str, Any]]) -> None:
         st = r["settling_time"]
         table.add_row(
             r["name"],
-            f"{r['spread_final']:.3e}",
+            "-" if r["spread_final"] is None else f"{r['spread_final']:.3e}",
             "never" if st is None else f"{st:.2f}",
             f"{r['peak_abs_u_max']:.3e}",
             str(r["solver"]["accepted_steps"]),

@@ -44,7 +44,7 @@ def metrics(
         raise MascotError(f"rel_band must lie in (0, 1), got {rel_band!r}")
     ts, spread = result.ts, result.spread
     if ts.size == 0:
-        raise MascotError("the result holds no output times; nothing to measure")
+        return _without_trajectory(result)
     initial = float(spread[0])
     band = rel_band * initial if band is None else float(band)
     ds = result.to_xarray() if dataset is None else dataset
@@ -81,6 +81,33 @@ def metrics(
         out["root"] = root
         out["root_gamma"] = gamma
         out["final_distance_to_root_gamma"] = np.abs(result.y[-1] - gamma).tolist()
+    if result.diverged:
+        out["diverged"] = dict(result.diverged)
+    return out
+
+
+def _without_trajectory(result: SimulationResult) -> dict[str, Any]:
+    """The metrics of a run that failed before its first output time (for example a vector
+    field that is not finite at ``t0``): what the solver knows, every trajectory value ``None``."""
+    out: dict[str, Any] = {
+        "complete": result.complete,
+        "message": result.message,
+        "t_final": result.t_final,
+        "spread_initial": None,
+        "spread_final": None,
+        "spread_reduction": None,
+        "settling_band": None,
+        "settling_time": None,
+        "peak_abs_u": np.asarray(result.peak_u).tolist(),
+        "peak_abs_u_max": float(np.max(result.peak_u)),
+        "peak_abs_x": np.asarray(result.peak_x).tolist(),
+        "peak_abs_x_max_per_step": np.max(result.peak_x, axis=0).tolist(),
+        "final_abs_z": None,
+        "all_finite": False,
+        "case": result.network.topology.case,
+        "gamma": result.gammas.tolist(),
+        "solver": dict(result.stats),
+    }
     if result.diverged:
         out["diverged"] = dict(result.diverged)
     return out

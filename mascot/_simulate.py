@@ -74,12 +74,14 @@ def initial_values(
     k0: ArrayLike | None = None,
     zeta0: ArrayLike | None = None,
     theta_hat0: ArrayLike | None = None,
-) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+    closed: ClosedLoop | None = None,
+) -> tuple[np.ndarray, np.ndarray, ClosedLoop, tuple[np.ndarray, ...]]:
     """The closed-loop initial state per group, the ``gamma_i`` and the agent-ordered ``xi0``.
 
     ``x0`` and ``xi0`` are ``(n, m)``; ``xi0`` defaults to ``x0`` (``z_1(0) = 0``), and a root
     agent's ``xi`` is always ``[gamma, 0, ..., 0]``. ``k0``, ``zeta0`` (``(n, m)``) and
-    ``theta_hat0`` (``(n, m, q)``, padded) default to zero."""
+    ``theta_hat0`` (``(n, m, q)``, padded) default to zero. ``closed`` reuses an existing closed
+    loop of the same network (its structure only: the caller sets its ``gamma``)."""
     n, m = network.n, network.m
     x0 = _matrix("x0", x0, (n, m))
     xi0 = x0.copy() if xi0 is None else _matrix("xi0", xi0, (n, m))
@@ -89,7 +91,7 @@ def initial_values(
     xi0[root, 0] = gam[root]
     k0 = np.zeros((n, m)) if k0 is None else _matrix("k0", k0, (n, m))
     zeta0 = np.zeros((n, m)) if zeta0 is None else _matrix("zeta0", zeta0, (n, m))
-    closed = ClosedLoop(network, gam)
+    closed = ClosedLoop(network, gam) if closed is None else closed
     states = []
     for g in closed.groups:
         lay, idx = g.layout, g.idx

@@ -202,3 +202,18 @@ def test_a_run_stopped_by_max_steps_keeps_partial_results(tmp_path, capsys):
     assert 0 < ds.sizes["time"] < 201 and np.all(np.isfinite(ds["x"].values))
     assert ds["time"].values[-1] <= ds.attrs["diverged_at_time"]
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_run_that_fails_at_t0_still_writes_what_it_knows(tmp_path, capsys):
+    # log(x1 - 5) is NaN at every initial state the file draws: the run fails before its first
+    # output time, so there is no trajectory, but the metrics and the scenario are written
+    text = QUICK.replace('phi = [["sin(x1)", 0]', 'phi = [["log(x1 - 5)", 0]')
+    assert text != QUICK
+    out = tmp_path / "out"
+    code, _, err = run_cli(["run", write(tmp_path, text), "--out", out, "--quiet"], capsys)
+    assert code == 3, err
+    assert "non-finite" in err and "Traceback" not in err
+    ds, metrics = mascot.read_results(out)
+    assert metrics["complete"] is False and metrics["spread_final"] is None
+    assert ds.sizes["time"] == 0 and ds.attrs["complete"] == 0
+    assert (out / "scenario.toml").read_text(encoding="utf-8") == ds.attrs["scenario"]

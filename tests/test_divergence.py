@@ -22,8 +22,10 @@ def exploding_network():
 
 def test_divergence_names_time_agent_and_signal():
     net = exploding_network()
+    # the step size shrinks without bound as the disturbance grows: a step budget ends the run
     with pytest.raises(mascot.DivergenceError) as err:
-        mascot.simulate(net, 40.0, np.array([[0.1], [0.2], [0.3]]))
+        mascot.simulate(net, 40.0, np.array([[0.1], [0.2], [0.3]]),
+                        solver=mascot.RosenbrockW(max_steps=30_000))
     msg = str(err.value)
     assert "agent 2" in msg and "signal" in msg and "t = " in msg
     r = err.value.result

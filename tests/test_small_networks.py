@@ -31,15 +31,18 @@ def test_first_order_network_converges():
 
 
 def test_first_order_rooted_network_converges_to_gamma():
+    # the root tracks gamma only as fast as epsilon(t) decays (its robust term is of size
+    # epsilon): a faster schedule than the paper's exp(-0.05 t) keeps the test short
     topo = mascot.star(4)
     net = mascot.Network(
         topo,
         [first_order_agent(i) for i in range(1, 5)],
-        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
+        mascot.BacksteppingDesign(2.0, 0.5, 1.0, epsilon=mascot.ExponentialDecay(rate=0.3)),
         mascot.ReferenceGenerator([1.0], root_gamma=0.3),
     )
-    r = mascot.simulate(net, 20.0, np.array([[1.0], [-1.0], [0.5], [2.0]]))
-    assert np.all(np.abs(r.y[-1] - 0.3) < 0.02)
+    r = mascot.simulate(net, 25.0, np.array([[1.0], [-1.0], [0.5], [2.0]]))
+    err = np.abs(r.y - 0.3).max(axis=1)
+    assert err[-1] < 0.01 and err[-1] < err[0] / 100
 
 
 def test_third_order_network_converges():

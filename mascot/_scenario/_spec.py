@@ -1082,7 +1082,7 @@ def _polynomial(lam) -> str:
 
 def _solver(ctx, data) -> RosenbrockW:
     s = _table(ctx, data, "solver", "")
-    choices = {"jacobian": ("finite_difference", "autodiff"), "coupling": ("auto", "exact", "none")}
+    choices = {"jacobian": ("autodiff", "finite_difference"), "coupling": ("auto", "exact", "none")}
     _unknown(ctx, s, ("rtol", "atol", "max_steps", *choices), "solver")
     kw: dict[str, Any] = {}
     for key in ("rtol", "atol"):

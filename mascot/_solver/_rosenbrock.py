@@ -57,8 +57,11 @@ class RosenbrockW(AbstractSolver):
     Default tableau RODAS5P (Steinebach 2023: 8 stages, order 5(4), stiffly accurate, L-stable);
     ``ROS34PW2`` (order 3(2)) is a true W-method that keeps its order with any Jacobian and
     allows ``jacobian_every > 1`` (reuse the blocks over several steps). The blocks ``df_i/dw_i``
-    hold the neighbours' outputs fixed; ``jacobian`` picks ``"finite_difference"`` (default,
-    cheaper to compile) or ``"autodiff"``. ``coupling="exact"`` adds the neighbour coupling to
+    hold the neighbours' outputs fixed; ``jacobian`` picks ``"autodiff"`` (default: exact
+    forward-mode blocks) or ``"finite_difference"`` (one-sided differences). Exact blocks
+    matter: once ``1/epsilon`` has grown the fast modes reach ``-4e6`` (m = 3) and a
+    finite-difference block is not accurate enough for a step of ``1e-2`` there (the third-order
+    network then needs about 100x more steps). ``coupling="exact"`` adds the neighbour coupling to
     the linear solves (a capacitance system of size ``n``: the Jacobian is then exact),
     ``"none"`` drops it (block-diagonal, right for W-methods and huge networks), ``"auto"``
     takes ``"exact"`` up to ``EXACT_COUPLING_MAX_AGENTS`` agents.
@@ -76,7 +79,7 @@ class RosenbrockW(AbstractSolver):
     atol: float = 1e-10
     max_steps: int = 1_000_000
     jacobian_every: int = 1
-    jacobian: str = "finite_difference"
+    jacobian: str = "autodiff"
     coupling: str = "auto"
     safety: float = 0.9
     min_factor: float = 0.2
