@@ -27,6 +27,8 @@ from ._design._backstepping import BacksteppingDesign as BacksteppingDesign
 from ._design._backstepping import ControlSignals as ControlSignals
 from ._design._backstepping import control as control
 from ._design._layout import StateLayout as StateLayout
+from ._ensemble import EnsembleResult as EnsembleResult
+from ._ensemble import simulate_ensemble as simulate_ensemble
 from ._epsilon import AbstractEpsilon as AbstractEpsilon
 from ._epsilon import ExponentialDecay as ExponentialDecay
 from ._epsilon import RationalDecay as RationalDecay
@@ -58,6 +60,7 @@ from ._nussbaum import SquaredCosine as SquaredCosine
 from ._nussbaum import SquaredSine as SquaredSine
 from ._plot import figures_for as figures_for
 from ._plot import plot_controls as plot_controls
+from ._plot import plot_ensemble_spread as plot_ensemble_spread
 from ._plot import plot_nussbaum as plot_nussbaum
 from ._plot import plot_spread as plot_spread
 from ._plot import plot_states as plot_states
@@ -70,6 +73,7 @@ from ._reference import lambda_roots as lambda_roots
 from ._result import SimulationResult as SimulationResult
 from ._scenario._check import CheckReport as CheckReport
 from ._scenario._check import check_scenario as check_scenario
+from ._scenario._members import scenario_members as scenario_members
 from ._scenario._models import ExpressionDisturbance as ExpressionDisturbance
 from ._scenario._models import ExpressionEpsilon as ExpressionEpsilon
 from ._scenario._models import ExpressionRegressor as ExpressionRegressor

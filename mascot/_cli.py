@@ -51,6 +51,9 @@ def _parser() -> argparse.ArgumentParser:
         "third_order, random_network, leader_star; default: custom, a commented template)",
     )
     ini.add_argument("--force", action="store_true", help="replace an existing file")
+    from ._cli_ensemble import add_parser
+
+    add_parser(sub)
     return p
 
 
@@ -283,6 +286,12 @@ def _cmd_init(args) -> int:
     return EXIT_OK
 
 
+def _cmd_ensemble(args) -> int:
+    from ._cli_ensemble import cmd_ensemble
+
+    return cmd_ensemble(args, _Progress, _console)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from ._errors import MascotError
@@ -291,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         commands = {"reproduce": _cmd_reproduce, "run": _cmd_run}
-        commands |= {"check": _cmd_check, "init": _cmd_init}
+        commands |= {"check": _cmd_check, "init": _cmd_init, "ensemble": _cmd_ensemble}
         return commands[args.command](args)
     except MascotError as err:
         print(f"mascot: error: {err}", file=sys.stderr)

@@ -345,3 +345,33 @@ def figures_for(
         n, edges, roots, title=f"{case}: communication graph" if case else None
     )
     return figures
+
+
+def plot_ensemble_spread(ds: xr.Dataset) -> Figure:
+    """The spread of every member of an ensemble Dataset (dimension ``member``) on a log axis,
+    with the median and the 5-95 % band over the members."""
+    _require(ds, "spread")
+    if "member" not in ds["spread"].dims:
+        raise MascotError("plot_ensemble_spread needs an ensemble Dataset (a 'member' dimension)")
+    fig, axes = _figure()
+    ax = axes[0, 0]
+    t = ds["time"].values
+    spread = ds["spread"].values.astype(float)
+    spread = np.where(spread > 0, spread, np.nan)
+    for row in spread[:200]:  # enough lines to show the family, not a solid block
+        ax.plot(t, row, color="0.6", linewidth=0.4, alpha=0.5)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo, med, hi = np.nanquantile(spread, [0.05, 0.5, 0.95], axis=0)
+    ax.fill_between(t, lo, hi, color="tab:blue", alpha=0.25, label="5-95 % of members")
+    ax.plot(t, med, color="tab:blue", linewidth=1.6, label="median")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_xlabel(_TIME_LABEL)
+    ax.set_ylabel(r"$\max_{i,j} |y_i - y_j|$")
+    ax.set_title(f"consensus spread of {ds.sizes['member']} members")
+    ax.legend(fontsize="small")
+    return fig

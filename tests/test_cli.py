@@ -14,8 +14,25 @@ from mascot._cli import main
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro") / "results"
-    code = main(["reproduce", "--out", str(out), "--t1", "2", "--seed", "3", "--quiet",
-                 "--rtol", "1e-6", "--atol", "1e-9", "--cases", "example2", "example1_s2"])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--t1",
+            "2",
+            "--seed",
+            "3",
+            "--quiet",
+            "--rtol",
+            "1e-6",
+            "--atol",
+            "1e-9",
+            "--cases",
+            "example2",
+            "example1_s2",
+        ]
+    )
     assert code == 0
     return out
 
@@ -24,8 +41,18 @@ def reproduced(tmp_path_factory):
 def test_reproduce_writes_every_output(reproduced, case):
     d = reproduced / case
     names = {p.name for p in d.iterdir()}
-    for f in ("trajectory.nc", "metrics.json", "scenario.toml", "x1.png", "x2.png", "spread.png",
-              "controls.png", "nussbaum.png", "topology.png", "states.png"):
+    for f in (
+        "trajectory.nc",
+        "metrics.json",
+        "scenario.toml",
+        "x1.png",
+        "x2.png",
+        "spread.png",
+        "controls.png",
+        "nussbaum.png",
+        "topology.png",
+        "states.png",
+    ):
         assert f in names, f
     assert not [p for p in reproduced.parent.iterdir() if p.name.startswith(".")]  # no temp dirs
     with xr.open_dataset(d / "trajectory.nc", decode_timedelta=False) as ds:
@@ -43,8 +70,16 @@ def test_reproduce_writes_every_output(reproduced, case):
     m = json.loads((d / "metrics.json").read_text())
     assert m["t1"] == 2.0 and m["seed"] == 3 and m["complete"] is True
     assert m["spread_final"] < m["spread_initial"]
-    for key in ("settling_time", "peak_abs_u", "peak_abs_x", "final_abs_z", "all_finite", "solver",
-                "wall_time_s", "random_initial_values"):
+    for key in (
+        "settling_time",
+        "peak_abs_u",
+        "peak_abs_x",
+        "final_abs_z",
+        "all_finite",
+        "solver",
+        "wall_time_s",
+        "random_initial_values",
+    ):
         assert key in m
     if case == "example1_s2":
         assert "root_gamma" in m["random_initial_values"]
@@ -62,8 +97,20 @@ def test_scenario_file_reruns_to_the_same_trajectories(reproduced, tmp_path):
 
 def test_existing_results_are_refused_without_force(reproduced, capsys):
     before = sorted(p.name for p in (reproduced / "example2").iterdir())
-    code = main(["reproduce", "--out", str(reproduced), "--t1", "2", "--quiet",
-                 "--rtol", "1e-6", "--cases", "example2"])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(reproduced),
+            "--t1",
+            "2",
+            "--quiet",
+            "--rtol",
+            "1e-6",
+            "--cases",
+            "example2",
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err
     assert "example2" in err and "--force" in err or "force" in err
@@ -72,9 +119,19 @@ def test_existing_results_are_refused_without_force(reproduced, capsys):
 
 def test_bad_arguments_give_one_line_and_exit_2(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "mascot._cli", "reproduce", "--out", str(tmp_path / "r"),
-         "--t1", "-1"],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "mascot._cli",
+            "reproduce",
+            "--out",
+            str(tmp_path / "r"),
+            "--t1",
+            "-1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr

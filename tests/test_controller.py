@@ -3,12 +3,12 @@ m = 2 (general and known-gain designs) and SymPy for m = 1, 2, 3."""
 
 import jax.numpy as jnp
 import numpy as np
+import oracles
 import pytest
 import sympy as sp
 from helpers import mascot_control, random_state
 
 import mascot
-import oracles
 
 RTOL = 1e-9
 

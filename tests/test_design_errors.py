@@ -8,8 +8,12 @@ import mascot
 
 @pytest.mark.parametrize(
     ("lam", "shown"),
-    [([1.0, 1.0], "-0.5-0.866025j"), ([2.0, -3.0], "got 1, 2"), ([0.0, 2.0], "got -2, 0"),
-     ([2.0, 3.0, 1.0], "-0.142387+1.66615j")],
+    [
+        ([1.0, 1.0], "-0.5-0.866025j"),
+        ([2.0, -3.0], "got 1, 2"),
+        ([0.0, 2.0], "got -2, 0"),
+        ([2.0, 3.0, 1.0], "-0.142387+1.66615j"),
+    ],
 )
 def test_lambda_roots_must_be_negative_real(lam, shown):
     with pytest.raises(mascot.DesignError) as err:
@@ -34,13 +38,19 @@ def test_gamma_is_lambda1_over_in_degree_and_root_is_settable():
     ref = mascot.ReferenceGenerator([2.0, 3.0], root_gamma=0.25)
     np.testing.assert_allclose(ref.gammas(topo.in_degree, np.zeros(3)), [0.25, 2.0, 1.0])
     default = mascot.ReferenceGenerator([2.0, 3.0])
-    np.testing.assert_allclose(default.gammas(topo.in_degree, np.array([0.7, 0, 0])), [0.7, 2.0, 1.0])
+    np.testing.assert_allclose(
+        default.gammas(topo.in_degree, np.array([0.7, 0, 0])), [0.7, 2.0, 1.0]
+    )
 
 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
-    [({"c": [1.0, -1.0]}, "c_2 = -1.0 must be a positive"), ({"mu": 0.0}, "mu_1 = 0.0"),
-     ({"rho": float("inf")}, "rho_1 = inf"), ({"known_gains": [0.0]}, r"known_gains\[0\]")],
+    [
+        ({"c": [1.0, -1.0]}, "c_2 = -1.0 must be a positive"),
+        ({"mu": 0.0}, "mu_1 = 0.0"),
+        ({"rho": float("inf")}, "rho_1 = inf"),
+        ({"known_gains": [0.0]}, r"known_gains\[0\]"),
+    ],
 )
 def test_design_constants_are_checked(kwargs, match):
     with pytest.raises(mascot.DesignError, match=match):
@@ -56,8 +66,12 @@ def test_known_gain_step_must_carry_no_regressor():
     topo = mascot.Topology.paper_s1()
     design = mascot.BacksteppingDesign(5.0, 0.5, 1.0, known_gains=[1.0])
     with pytest.raises(mascot.DesignError, match="agent 1 has a nonzero regressor phi_1"):
-        mascot.Network(topo, [mascot.example2_agent(i) for i in range(1, 6)], design,
-                       mascot.ReferenceGenerator([1.0, 2.0]))
+        mascot.Network(
+            topo,
+            [mascot.example2_agent(i) for i in range(1, 6)],
+            design,
+            mascot.ReferenceGenerator([1.0, 2.0]),
+        )
 
 
 def test_network_checks_orders_sizes_and_spanning_tree():
@@ -69,4 +83,6 @@ def test_network_checks_orders_sizes_and_spanning_tree():
     with pytest.raises(mascot.TopologyError, match="1, 5"):
         mascot.Network(two_roots, agents, design, ref)
     with pytest.raises(mascot.DesignError, match="lambda has 3 entries"):
-        mascot.Network(mascot.Topology.paper_s1(), agents, design, mascot.ReferenceGenerator([1, 3, 3]))
+        mascot.Network(
+            mascot.Topology.paper_s1(), agents, design, mascot.ReferenceGenerator([1, 3, 3])
+        )

@@ -13,19 +13,28 @@ def exploding_network():
     requires bounded disturbances), so its state overflows."""
     reg = mascot.FunctionRegressor([lambda x: jnp.sin(x[:1])], dim=1)
     calm = mascot.Agent(reg, gains=[1.0], theta=[0.5])
-    wild = mascot.Agent(reg, gains=[1.0], theta=[0.5],
-                        disturbance=mascot.FunctionDisturbance(lambda t: jnp.exp(t**2)[None] * 1e3))
+    wild = mascot.Agent(
+        reg,
+        gains=[1.0],
+        theta=[0.5],
+        disturbance=mascot.FunctionDisturbance(lambda t: jnp.exp(t**2)[None] * 1e3),
+    )
     topo = mascot.ring(3)
-    return mascot.Network(topo, [calm, wild, calm], mascot.BacksteppingDesign(1.0, 0.5, 1.0),
-                          mascot.ReferenceGenerator([1.0]))
+    return mascot.Network(
+        topo,
+        [calm, wild, calm],
+        mascot.BacksteppingDesign(1.0, 0.5, 1.0),
+        mascot.ReferenceGenerator([1.0]),
+    )
 
 
 def test_divergence_names_time_agent_and_signal():
     net = exploding_network()
     # the step size shrinks without bound as the disturbance grows: a step budget ends the run
     with pytest.raises(mascot.DivergenceError) as err:
-        mascot.simulate(net, 40.0, np.array([[0.1], [0.2], [0.3]]),
-                        solver=mascot.RosenbrockW(max_steps=30_000))
+        mascot.simulate(
+            net, 40.0, np.array([[0.1], [0.2], [0.3]]), solver=mascot.RosenbrockW(max_steps=30_000)
+        )
     msg = str(err.value)
     assert "agent 2" in msg and "signal" in msg and "t = " in msg
     r = err.value.result
@@ -39,8 +48,13 @@ def test_divergence_names_time_agent_and_signal():
 
 def test_max_steps_stops_cleanly_without_throw():
     net = exploding_network()
-    r = mascot.simulate(net, 40.0, np.array([[0.1], [0.2], [0.3]]),
-                        solver=mascot.RosenbrockW(max_steps=20), throw=False)
+    r = mascot.simulate(
+        net,
+        40.0,
+        np.array([[0.1], [0.2], [0.3]]),
+        solver=mascot.RosenbrockW(max_steps=20),
+        throw=False,
+    )
     assert not r.complete
     assert "maximum number of steps" in r.message
     assert r.stats["steps"] == 20

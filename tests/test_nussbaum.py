@@ -22,8 +22,11 @@ def nussbaum_growth(N, kmax):
 
 @pytest.mark.parametrize(
     ("N", "kmax"),
-    [(mascot.SquaredCosine(), 400.0), (mascot.SquaredSine(), 400.0),
-     (mascot.ExponentialCosine(scale=50.0), 120.0)],
+    [
+        (mascot.SquaredCosine(), 400.0),
+        (mascot.SquaredSine(), 400.0),
+        (mascot.ExponentialCosine(scale=50.0), 120.0),
+    ],
     ids=["k2cos", "k2sin", "expcos"],
 )
 def test_nussbaum_property(N, kmax):

@@ -5,7 +5,6 @@ import pytest
 
 import mascot
 
-
 # Consensus is a property of the closed loop, not of the integration accuracy: these runs use
 # rtol = 1e-6 to fit the suite's time budget. The accuracy of the default tolerances is checked
 # on its own in test_default_tolerances_agree_with_100x_tighter.

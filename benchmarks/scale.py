@@ -1,0 +1,120 @@
+"""Cost against network size: random rooted-free digraphs of Example-2 agents (m = 2).
+
+    python benchmarks/scale.py                       # n = 100, 1000, 10000; t1 = 10
+    python benchmarks/scale.py --sizes 100 1000 --t1 5 --out scale.json
+
+Every size runs in its own process: build the scenario, one short run on the same output grid
+(compiles), then the full run. Reported: time per simulated second, steps, compile time, peak
+resident memory of the process, and the fitted exponent of (time per step) and (time per
+simulated second) against n. Agents have pseudo-random per-agent parameters (functions of the
+index i with incommensurate frequencies) and random initial values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+
+WORKER = r"""
+import json, resource, sys, time
+import numpy as np
+import mascot
+n, t1, seed = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+spec = {
+    "name": f"example2_agents_{n}", "t1": t1, "seed": seed,
+    "graph": {"generator": "random", "n": n, "mean_in_degree": 2.0, "rooted": False},
+    "agents": {
+        "parameters": {"a": "0.6 + 0.4*sin(12.9898*i)**2", "b": "0.5 + 0.4*cos(78.233*i)**2",
+                       "th": "1 - 0.5*sin(37.719*i)"},
+        "phi": [["cos(x1)"], ["x1*sin(x2)"]],
+        "gains": ["a", "(-1)**i*b"],
+        "theta": ["th"],
+        "tau": ["0.3*sin(t + i)", "0.2*cos(t)"],
+    },
+    "design": {"c": [5.0, 5.0], "mu": [0.5, 0.5], "rho": [1.0, 1.0], "lambda": [1.0, 2.0]},
+    "initial": {"x0": {"uniform": [[-3.0, 3.0], [-1.5, 1.5]]}},
+    "output": {"points": 21},
+}
+t = time.perf_counter()
+sc = mascot.scenario_from_dict(spec, source="<scale>")
+build = time.perf_counter() - t
+t = time.perf_counter()
+short = mascot.simulate(sc.network, t1 * 1e-4, sc.x0, ts=np.linspace(0, t1 * 1e-4, 21),
+                        solver=sc.solver, throw=False)
+compile_s = time.perf_counter() - t
+r = sc.simulate(throw=False)
+out = {
+    "n": n, "t1": t1, "build_s": build, "compile_s": compile_s,
+    "run_s": r.stats["wall_time_s"], "steps": r.stats["accepted_steps"],
+    "rejected": r.stats["rejected_steps"], "complete": r.complete,
+    "spread_initial": float(r.spread[0]), "spread_final": float(r.spread[-1]),
+    "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+}
+print("RESULT " + json.dumps(out))
+"""
+
+
+def run_size(n: int, t1: float, seed: int, timeout: float) -> dict:
+    proc = subprocess.run(
+        [sys.executable, "-c", WORKER, str(n), str(t1), str(seed)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"n = {n} failed:\n{proc.stderr[-2000:]}")
+
+
+def slope(x, y) -> float:
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", nargs="+", type=int, default=[100, 1000, 10000])
+    ap.add_argument("--t1", type=float, default=10.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--timeout", type=float, default=1800.0)
+    ap.add_argument("--out", default=str(HERE / "scale.json"))
+    args = ap.parse_args()
+    rows = []
+    print(
+        "| n | build [s] | compile [s] | run [s] | per simulated s [s] | steps | us/step/agent "
+        "| peak RSS [MB] | spread 0 -> t1 |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n in args.sizes:
+        r = run_size(n, args.t1, args.seed, args.timeout)
+        r["per_sim_second_s"] = r["run_s"] / args.t1
+        r["us_per_step_per_agent"] = 1e6 * r["run_s"] / r["steps"] / n
+        rows.append(r)
+        print(
+            f"| {n} | {r['build_s']:.1f} | {r['compile_s']:.1f} | {r['run_s']:.1f} | "
+            f"{r['per_sim_second_s']:.2f} | {r['steps']} | {r['us_per_step_per_agent']:.2f} | "
+            f"{r['peak_rss_mb']:.0f} | {r['spread_initial']:.2f} -> {r['spread_final']:.3g} |",
+            flush=True,
+        )
+    result = {"machine": platform.platform(), "processor": platform.processor(), "rows": rows}
+    if len(rows) >= 2:
+        ns = [r["n"] for r in rows]
+        result["exponent_per_sim_second"] = slope(ns, [r["per_sim_second_s"] for r in rows])
+        result["exponent_per_step"] = slope(ns, [r["run_s"] / r["steps"] for r in rows])
+        print(
+            f"fitted exponent of cost against n: {result['exponent_per_sim_second']:.2f} per "
+            f"simulated second, {result['exponent_per_step']:.2f} per step"
+        )
+    Path(args.out).write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

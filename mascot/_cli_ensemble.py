@@ -1,0 +1,92 @@
+"""``mascot ensemble``: many members of one scenario file in one compiled call."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+
+def add_parser(sub) -> None:
+    e = sub.add_parser(
+        "ensemble",
+        help="simulate many members of a scenario file (its random initial values redrawn)",
+    )
+    e.add_argument("scenario", help="the scenario TOML file (with random initial values)")
+    e.add_argument("--members", type=int, required=True, help="number of members B")
+    e.add_argument("--seed", type=int, default=0, help="seed of the members' draws (default 0)")
+    e.add_argument("--out", required=True, help="output folder")
+    e.add_argument("--force", action="store_true", help="replace existing results")
+    e.add_argument("--quiet", action="store_true", help="no progress display")
+
+
+def _summary_line(summary: dict[str, Any]) -> str:
+    def q(name: str) -> str:
+        d = summary[name]
+        if d["q50"] is None:
+            return f"{name}: -"
+        return f"{name}: median {d['q50']:.3g} (5-95 %: {d['q05']:.3g} .. {d['q95']:.3g})"
+
+    return (
+        f"{summary['completed']} of {summary['members']} members completed "
+        f"(success rate {summary['success_rate']:.1%}); {q('final_spread')}; {q('peak_abs_u')}"
+    )
+
+
+def cmd_ensemble(args, progress_cls, console) -> int:
+    from ._ensemble import simulate_ensemble
+    from ._io import check_output_dir, write_results
+    from ._plot import plot_ensemble_spread
+    from ._scenario._members import scenario_members
+    from ._version import __version__
+
+    out = Path(args.out)
+    check_output_dir(out, force=args.force)
+    scenario, x0s, xi0s = scenario_members(args.scenario, members=args.members, seed=args.seed)
+    text = Path(args.scenario).read_text(encoding="utf-8")
+    started = time.perf_counter()
+    progress = progress_cls(f"{scenario.name} x {args.members}", scenario.t1, args.quiet)
+    try:
+        result = simulate_ensemble(
+            scenario.network,
+            scenario.t1,
+            x0s,
+            xi0=xi0s,
+            ts=scenario.ts,
+            solver=scenario.solver,
+            progress=progress,
+        )
+    finally:
+        progress.close()
+    ds = result.to_xarray()
+    ds.attrs.update(
+        {"scenario": text, "mascot_version": __version__, "case": scenario.name, "seed": args.seed}
+    )
+    summary = result.summary()
+    summary.update(
+        {
+            "name": scenario.name,
+            "scenario_file": str(args.scenario),
+            "t1": scenario.t1,
+            "seed": args.seed,
+            "member_draws": "member b draws from numpy.random.default_rng([seed, b])",
+            "mascot_version": __version__,
+            "total_wall_time_s": time.perf_counter() - started,
+        }
+    )
+    figure = plot_ensemble_spread(ds)
+    write_results(
+        out,
+        dataset=ds,
+        metrics=summary,
+        scenario_text=text,
+        figures={"ensemble_spread": figure},
+        force=args.force,
+        complete=True,
+    )
+    import matplotlib.pyplot as plt
+
+    plt.close(figure)
+    console().print(_summary_line(summary))
+    console().print(f"results written to {out}/ in {summary['total_wall_time_s']:.1f} s")
+    return 0 if summary["completed"] == summary["members"] else 3

@@ -1,0 +1,176 @@
+"""Batched ensembles: one compiled call integrates ``B`` copies of a network that differ in their
+initial values (and in the root's ``gamma`` that follows from them) or in their agents'
+parameters, each member with its own adaptive step size (``jax.vmap`` of the whole loop)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike
+
+from ._ensemble_result import EnsembleResult
+from ._errors import MascotError
+from ._network import ClosedLoop, Network
+from ._result import SimulationResult
+from ._simulate import initial_values, output_grid
+from ._solver._rosenbrock import DONE, RUNNING, RosenbrockW, advance, initial_state
+
+
+def _member_advance(closed: ClosedLoop, solver, groups, state, t_end):
+    return advance(eqx.tree_at(lambda c: c.groups, closed, groups), solver, state, t_end)
+
+
+@eqx.filter_jit
+def _advance_all(closed, solver, groups, state, t_end):
+    """Advance every member to ``t_end`` (members that stopped stay where they are)."""
+    run = jax.vmap(_member_advance, in_axes=(None, None, 0, 0, None))
+    return run(closed, solver, groups, state, t_end)
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def _networks(network: Network | Sequence[Network], members: int | None) -> list[Network]:
+    if isinstance(network, Network):
+        if members is None:
+            raise MascotError("members must be given when one network is simulated B times")
+        return [network] * members
+    nets = list(network)
+    if not nets or not all(isinstance(n, Network) for n in nets):
+        raise MascotError("network must be a Network or a non-empty sequence of Networks")
+    base = nets[0]
+    for b, net in enumerate(nets[1:], start=2):
+        same = (
+            net.n == base.n
+            and net.m == base.m
+            and np.array_equal(net.topology.adjacency, base.topology.adjacency)
+            and net.design == base.design
+        )
+        if not same:
+            raise MascotError(
+                f"network[{b - 1}] (member {b}) differs from member 1 in its graph, order or "
+                "design; ensemble members may differ only in initial values and agent parameters"
+            )
+    if members is not None and members != len(nets):
+        raise MascotError(f"members = {members} but {len(nets)} networks were given")
+    return nets
+
+
+def _batch(name: str, value, members: int, shape: tuple[int, ...]) -> list | None:
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == shape:
+        return [arr] * members
+    if arr.shape != (members,) + shape:
+        raise MascotError(
+            f"{name} must have shape {(members,) + shape} (members, agents, steps) or {shape}, "
+            f"got {arr.shape}"
+        )
+    return list(arr)
+
+
+def simulate_ensemble(
+    network: Network | Sequence[Network],
+    t1: float,
+    x0: ArrayLike,
+    *,
+    members: int | None = None,
+    xi0: ArrayLike | None = None,
+    t0: float = 0.0,
+    ts: ArrayLike | None = None,
+    solver: RosenbrockW | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    chunks: int = 50,
+) -> EnsembleResult:
+    """Simulate ``B`` members in one compiled, vectorised call.
+
+    ``x0`` is ``(B, n, m)`` (or ``(n, m)`` shared by all members); ``xi0`` likewise (default
+    ``x0``). ``network`` is one :class:`Network` (then ``members`` may be omitted, ``B`` comes
+    from ``x0``) or ``B`` networks that share graph, order and design and differ in their
+    agents' parameters. Every member has its own step size and its own success flag; a member
+    that diverges stops while the others go on. ``progress(t, t1)`` reports the slowest member.
+    """
+    jax.config.update("jax_enable_x64", True)
+    solver = RosenbrockW() if solver is None else solver
+    if not isinstance(solver, RosenbrockW):
+        raise MascotError(f"solver must be a RosenbrockW, got {type(solver).__name__}")
+    if not (isinstance(chunks, int) and chunks >= 1):
+        raise MascotError(f"chunks must be an int >= 1, got {chunks!r}")
+    x0_arr = np.asarray(x0, dtype=float)
+    if members is None and isinstance(network, Network):
+        if x0_arr.ndim != 3:
+            raise MascotError(f"x0 must have shape (members, n, m), got {x0_arr.shape}")
+        members = x0_arr.shape[0]
+    nets = _networks(network, members)
+    B, n, m = len(nets), nets[0].n, nets[0].m
+    x0s = _batch("x0", x0_arr, B, (n, m))
+    xi0s = _batch("xi0", xi0, B, (n, m)) or [None] * B
+    t0, t1 = float(t0), float(t1)
+    grid = output_grid(t0, t1, ts)
+
+    closed_by_net: dict[int, ClosedLoop] = {}
+    groups, states, gammas, xi0_used = [], [], [], []
+    for b, (net, x, xi) in enumerate(zip(nets, x0s, xi0s, strict=True)):
+        try:
+            gam, xi_b, _, y0 = initial_values(net, x, xi0=xi, closed=closed_by_net.get(id(net)))
+        except MascotError as err:
+            raise MascotError(f"member {b + 1}: {err}") from None
+        closed = closed_by_net.setdefault(id(net), ClosedLoop(net, gam))
+        const_gamma = [jnp.asarray(gam[g.idx]) for g in closed.groups]
+        groups.append(
+            eqx.tree_at(
+                lambda gs: tuple(g.const.gamma for g in gs), closed.groups, tuple(const_gamma)
+            )
+        )
+        states.append(tuple(jnp.asarray(a) for a in y0))
+        gammas.append(gam)
+        xi0_used.append(xi_b)
+    base = closed_by_net[id(nets[0])]
+    batched_groups = _stack(groups)
+    start = time.perf_counter()
+    one = [
+        initial_state(base.layouts, t0, y, jnp.asarray(grid), solver.atol, solver.rtol)
+        for y in states
+    ]
+    state = _stack(one)
+    for t_end in np.linspace(t0, t1, chunks + 1)[1:]:
+        if not bool(jnp.any(state.status == RUNNING)):
+            break
+        state = _advance_all(base, solver, batched_groups, state, jnp.asarray(t_end))
+        if progress is not None:
+            running = np.asarray(state.status) == RUNNING
+            t_now = np.asarray(state.t)
+            progress(float(t_now[running].min()) if running.any() else t1, t1)
+    jax.block_until_ready(state)
+    wall = time.perf_counter() - start
+    results = []
+    for b in range(B):
+        st = jax.tree.map(lambda a, b=b: a[b], state)
+        status = int(st.status)
+        closed_b = eqx.tree_at(
+            lambda c: c.groups, base, jax.tree.map(lambda a, b=b: a[b], batched_groups)
+        )
+        results.append(
+            SimulationResult.from_loop(
+                network=nets[b],
+                closed=closed_b,
+                state=st,
+                status=DONE if status == RUNNING else status,
+                gammas=gammas[b],
+                x0=x0s[b],
+                xi0=xi0_used[b],
+                wall_time=wall,
+                solver=solver,
+            )
+        )
+    return EnsembleResult(members=tuple(results), wall_time=wall)
+
+
+__all__ = ["simulate_ensemble", "EnsembleResult"]

@@ -1,0 +1,145 @@
+"""The outcome of an ensemble: one :class:`SimulationResult` per member, per-member success
+flags and metrics, a summary over members and a Dataset with a ``member`` dimension."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from ._metrics import settling_time
+from ._result import SimulationResult
+
+QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
+
+
+def _quantiles(values: np.ndarray, qs) -> dict[str, float | None]:
+    ok = values[np.isfinite(values)]
+    return {f"q{round(100 * q):02d}": (float(np.quantile(ok, q)) if ok.size else None) for q in qs}
+
+
+@dataclasses.dataclass(frozen=True)
+class EnsembleResult:
+    """``members[b]`` is member ``b + 1``'s full :class:`SimulationResult`; the arrays below are
+    indexed by member. A member's trajectory ends (NaN afterwards) where it stopped."""
+
+    members: tuple[SimulationResult, ...]
+    wall_time: float
+
+    @property
+    def size(self) -> int:
+        return len(self.members)
+
+    @property
+    def ts(self) -> np.ndarray:
+        """The output grid (the longest any member reached)."""
+        return max((r.ts for r in self.members), key=lambda a: a.size)
+
+    @property
+    def complete(self) -> np.ndarray:
+        """``(B,)`` True where the member reached ``t1``."""
+        return np.array([r.complete for r in self.members])
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.complete))
+
+    def _padded(self, per_member) -> np.ndarray:
+        T = self.ts.size
+        arrays = [per_member(r) for r in self.members]
+        out = np.full((self.size, T) + arrays[0].shape[1:], np.nan)
+        for b, a in enumerate(arrays):
+            out[b, : a.shape[0]] = a
+        return out
+
+    @property
+    def spread(self) -> np.ndarray:
+        """``(B, T)``: ``max_ij |y_i - y_j|`` of each member on the output grid."""
+        return self._padded(lambda r: r.spread)
+
+    @property
+    def final_spread(self) -> np.ndarray:
+        """``(B,)``: the spread at the last output time each member reached (NaN if none)."""
+        return np.array([r.spread[-1] if r.ts.size else np.nan for r in self.members])
+
+    @property
+    def peak_abs_u(self) -> np.ndarray:
+        """``(B,)``: ``max_i |u_i|`` over every accepted step of each member."""
+        return np.array([float(np.max(r.peak_u)) for r in self.members])
+
+    @property
+    def steps(self) -> np.ndarray:
+        return np.array([r.stats["accepted_steps"] for r in self.members])
+
+    def settling_times(self, rel_band: float = 0.01) -> np.ndarray:
+        """``(B,)``: when each member's spread stays below ``rel_band`` of its initial value
+        (NaN when it never does)."""
+        out = []
+        for r in self.members:
+            st = settling_time(r.ts, r.spread, rel_band * r.spread[0]) if r.ts.size else None
+            out.append(np.nan if st is None else st)
+        return np.array(out)
+
+    def summary(self, quantiles=QUANTILES) -> dict[str, Any]:
+        """Success rate and quantiles over members of final spread, settling time, peak
+        ``|u|`` and steps (quantiles over the members that completed)."""
+        ok = self.complete
+        failed = [
+            {"member": b + 1, "message": r.message}
+            for b, r in enumerate(self.members)
+            if not r.complete
+        ]
+        return {
+            "members": self.size,
+            "completed": int(ok.sum()),
+            "success_rate": self.success_rate,
+            "final_spread": _quantiles(self.final_spread[ok], quantiles),
+            "settling_time": _quantiles(self.settling_times()[ok], quantiles),
+            "peak_abs_u": _quantiles(self.peak_abs_u[ok], quantiles),
+            "accepted_steps": _quantiles(self.steps[ok].astype(float), quantiles),
+            "wall_time_s": self.wall_time,
+            "failed": failed,
+        }
+
+    def to_xarray(self) -> xr.Dataset:
+        """Every member's :meth:`SimulationResult.to_xarray` stacked along a ``member``
+        dimension (1..B), with per-member ``complete``, ``t_final``, ``steps``,
+        ``final_spread``, ``settling_time``, ``peak_abs_u`` and ``x0``."""
+        T = self.ts.size
+        parts = []
+        for r in self.members:
+            ds = r.to_xarray().drop_vars("spread")
+            parts.append(ds.reindex(time=self.ts) if ds.sizes["time"] < T else ds)
+        data = xr.concat(
+            parts, dim="member", coords="minimal", compat="override", combine_attrs="drop"
+        )
+        data = data.assign_coords(member=("member", np.arange(1, self.size + 1)))
+        data["spread"] = (("member", "time"), self.spread)
+        first = self.members[0]
+        per_member = {
+            "complete": self.complete.astype(np.int8),
+            "t_final": np.array([r.t_final for r in self.members]),
+            "steps": self.steps,
+            "final_spread": self.final_spread,
+            "settling_time": self.settling_times(),
+            "peak_abs_u": self.peak_abs_u,
+        }
+        for name, values in per_member.items():
+            data[name] = (("member",), values)
+        data["x0"] = (("member", "agent", "step"), np.stack([r.x0 for r in self.members]))
+        data.attrs.update(
+            {
+                "members": self.size,
+                "success_rate": self.success_rate,
+                "wall_time_s": self.wall_time,
+                "solver": first.stats["solver"],
+                "rtol": first.stats["rtol"],
+                "atol": first.stats["atol"],
+            }
+        )
+        return data
+
+
+__all__ = ["EnsembleResult"]

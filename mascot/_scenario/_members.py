@@ -1,0 +1,69 @@
+"""Ensemble members of a scenario file: the network, horizon and solver of the file, with the
+random initial values it declares (``{uniform = [low, high]}``) drawn again for every member."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._errors import ScenarioError
+from ._models import evaluate_constants
+from ._scenario import Scenario
+from ._spec import _Ctx, _draw, _initial_x0, read_document, scenario_from_dict
+
+MAX_MEMBERS = 1_000_000
+
+
+def member_rng(seed: int, member: int) -> np.random.Generator:
+    """The random stream of ``member`` (1-based) of an ensemble with seed ``seed``."""
+    return np.random.default_rng([seed, member])
+
+
+def scenario_members(
+    path: str | Path, *, members: int, seed: int = 0
+) -> tuple[Scenario, np.ndarray, np.ndarray]:
+    """The scenario of the file ``path`` and ``members`` sets of initial values ``(x0, xi0)``,
+    each ``(members, n, m)``: member ``b`` draws every random initial value of the file
+    (``initial.x0``, ``initial.xi0``) from ``numpy.random.default_rng([seed, b])``. What is not
+    random (graph, agents, design, a fixed ``x0``) is the file's own, shared by every member.
+    """
+    if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+        raise ScenarioError(f"members must be an integer >= 1, got {members!r}")
+    if members > MAX_MEMBERS:
+        raise ScenarioError(f"members = {members} is more than {MAX_MEMBERS}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f"seed must be an integer >= 0, got {seed!r}")
+    data, _ = read_document(path)
+    source = str(path)
+    scenario = scenario_from_dict(data, source=source)
+    ctx = _Ctx(source)
+    init: dict[str, Any] = data["initial"]
+    xi_spec = init.get("xi0", "x0")
+    if not isinstance(init["x0"], dict) and not isinstance(xi_spec, dict):
+        ctx.fail(
+            "initial.x0",
+            "is fixed, so every member would be the same run; an ensemble draws its members' "
+            "initial values from x0 = {uniform = [low, high]} (or a random xi0)",
+        )
+    n, m = scenario.network.n, scenario.network.m
+    constants = evaluate_constants(data.get("constants", {}), "constants", {}, ctx.fail)
+    x0s = np.empty((members, n, m))
+    xi0s = np.empty((members, n, m))
+    for b in range(members):
+        rng = member_rng(seed, b + 1)
+        draws: dict[str, Any] = {}
+        xi1 = _draw(ctx, xi_spec, "initial.xi0", rng, n, constants)
+        x0s[b] = _initial_x0(ctx, init["x0"], n, m, rng, constants, draws)
+        if xi1 is not None:
+            xi0s[b] = 0.0
+            xi0s[b, :, 0] = xi1
+        elif xi_spec == "x0":
+            xi0s[b] = x0s[b]
+        else:
+            xi0s[b] = scenario.xi0
+    return scenario, x0s, xi0s
+
+
+__all__ = ["scenario_members", "member_rng"]

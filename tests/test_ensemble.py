@@ -1,0 +1,177 @@
+"""Ensembles: one vectorised call gives every member the trajectory a single run would, its own
+success flag and metrics; `mascot ensemble` writes one netCDF with a member dimension."""
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import run_cli
+
+import mascot
+from mascot._scenario._templates import example_text
+
+SOLVER = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
+
+
+def smooth(x):
+    return jnp.stack([jnp.log(1.0 + x[0] ** 2), x[0]])
+
+
+def only_above_minus_10(x):
+    return jnp.stack([jnp.log(10.0 + x[0]), x[0]])
+
+
+def agent(i, gain=1.0, phi=smooth):
+    reg = mascot.FunctionRegressor([phi], dim=2)
+    return mascot.Agent(reg, gains=[gain * (-1) ** i], theta=[0.3, -0.2 * i])
+
+
+def network(gain=1.0, root_gamma=None, phi=smooth):
+    topo = mascot.star(3) if root_gamma is not None else mascot.ring(3)
+    return mascot.Network(
+        topo,
+        [agent(i, gain, phi) for i in range(1, 4)],
+        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
+        mascot.ReferenceGenerator([1.0], root_gamma=root_gamma),
+    )
+
+
+X0 = np.array([[[0.5], [-0.5], [1.0]], [[0.2], [0.9], [-0.8]], [[-1.0], [0.0], [1.5]]])
+TS = np.linspace(0.0, 6.0, 31)
+
+
+@pytest.fixture(scope="module")
+def ensemble():
+    return mascot.simulate_ensemble(network(), 6.0, X0, ts=TS, solver=SOLVER)
+
+
+def test_every_member_is_the_single_run_of_its_initial_values(ensemble):
+    assert ensemble.size == 3 and ensemble.complete.all()
+    for b in range(3):
+        single = mascot.simulate(network(), 6.0, X0[b], ts=TS, solver=SOLVER)
+        member = ensemble.members[b]
+        np.testing.assert_allclose(member.x, single.x, rtol=0, atol=1e-9)
+        assert member.stats["accepted_steps"] == single.stats["accepted_steps"]
+        np.testing.assert_allclose(member.peak_u, single.peak_u, rtol=1e-9)
+
+
+def test_members_differing_in_parameters():
+    nets = [network(gain) for gain in (0.5, 1.0, 2.0)]
+    ens = mascot.simulate_ensemble(nets, 6.0, X0[0], ts=TS, solver=SOLVER)
+    for b, net in enumerate(nets):
+        single = mascot.simulate(net, 6.0, X0[0], ts=TS, solver=SOLVER)
+        np.testing.assert_allclose(ens.members[b].x, single.x, rtol=0, atol=1e-9)
+    assert not np.allclose(ens.members[0].x, ens.members[2].x)
+
+
+def test_root_gamma_follows_each_members_initial_output():
+    # without a given root gamma, the root's gamma is its own initial output: per member
+    ens = mascot.simulate_ensemble(network(root_gamma=None), 2.0, X0, ts=TS[:11], solver=SOLVER)
+    star = mascot.simulate_ensemble(
+        [network(root_gamma=0.25)] * 2, 2.0, X0[:2], ts=TS[:11], solver=SOLVER
+    )
+    assert [float(r.gammas[0]) for r in star.members] == [0.25, 0.25]
+    assert ens.complete.all()
+
+
+def test_a_diverging_member_is_flagged_while_the_others_complete():
+    x0 = X0.copy()
+    x0[1, 0, 0] = -12.0  # log(10 + x1) is NaN at t0 for member 2 only
+    ens = mascot.simulate_ensemble(network(phi=only_above_minus_10), 6.0, x0, ts=TS, solver=SOLVER)
+    assert ens.complete.tolist() == [True, False, True]
+    assert "non-finite" in ens.members[1].message
+    summary = ens.summary()
+    assert summary["completed"] == 2 and summary["success_rate"] == pytest.approx(2 / 3)
+    assert summary["failed"][0]["member"] == 2
+    ds = ens.to_xarray()
+    assert ds["complete"].values.tolist() == [1, 0, 1]
+    assert np.all(np.isnan(ds["x"].values[1]))
+
+
+def test_summary_and_dataset_agree_with_the_members(ensemble):
+    summary = ensemble.summary()
+    finals = np.array([r.spread[-1] for r in ensemble.members])
+    assert summary["final_spread"]["q50"] == pytest.approx(np.median(finals))
+    assert summary["final_spread"]["q95"] == pytest.approx(np.quantile(finals, 0.95))
+    peaks = np.array([r.peak_u.max() for r in ensemble.members])
+    assert summary["peak_abs_u"]["q05"] == pytest.approx(np.quantile(peaks, 0.05))
+    ds = ensemble.to_xarray()
+    assert ds["x"].dims == ("member", "time", "agent", "step")
+    assert ds["u"].dims == ("member", "time", "agent")
+    assert ds["member"].values.tolist() == [1, 2, 3]
+    np.testing.assert_array_equal(ds["x"].values[2], ensemble.members[2].x)
+    np.testing.assert_array_equal(ds["x0"].values, X0)
+
+
+def test_bad_ensemble_input_is_named():
+    with pytest.raises(mascot.MascotError, match=r"x0 must have shape \(3, 3, 1\)"):
+        mascot.simulate_ensemble(network(), 1.0, np.zeros((3, 2, 1)), members=3)
+    with pytest.raises(mascot.MascotError, match="member 2"):
+        bad = X0.copy()
+        bad[1, 0, 0] = np.inf
+        mascot.simulate_ensemble(network(), 1.0, bad)
+    other = mascot.Network(
+        mascot.path(3),
+        [agent(i) for i in range(1, 4)],
+        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
+        mascot.ReferenceGenerator([1.0]),
+    )
+    with pytest.raises(mascot.MascotError, match=r"network\[1\] \(member 2\) differs"):
+        mascot.simulate_ensemble([network(), other], 1.0, X0[0])
+
+
+# -- the command line ---------------------------------------------------------------------------
+
+
+def scenario_file(tmp_path, *, fixed=False):
+    text = example_text("custom").replace("t1 = 10.0", "t1 = 2.0")
+    if fixed:
+        text = text.replace(
+            "x0 = { uniform = [[-1.0, 1.0], [-0.5, 0.5]] }",
+            "x0 = [[0.1, 0.0], [0.2, 0.0], [0.3, 0.0], [0.4, 0.0]]",
+        )
+    path = tmp_path / "net.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_member_draws_depend_on_seed_and_member_only(tmp_path):
+    path = scenario_file(tmp_path)
+    _, a, _ = mascot.scenario_members(path, members=4, seed=3)
+    _, b, _ = mascot.scenario_members(path, members=6, seed=3)
+    _, c, _ = mascot.scenario_members(path, members=4, seed=4)
+    np.testing.assert_array_equal(a, b[:4])
+    assert not np.allclose(a, c)
+    assert np.all((a[..., 0] >= -1) & (a[..., 0] <= 1) & (np.abs(a[..., 1]) <= 0.5))
+    assert len({tuple(x.ravel()) for x in a}) == 4
+
+
+def test_cli_ensemble_writes_one_netcdf_with_members(tmp_path, capsys):
+    path, out = scenario_file(tmp_path), tmp_path / "ens"
+    argv = ["ensemble", path, "--members", 3, "--seed", 7, "--out", out, "--quiet"]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 0, err
+    assert "3 of 3 members completed" in err
+    ds, summary = mascot.read_results(out)
+    assert ds.sizes["member"] == 3 and ds["x"].dims == ("member", "time", "agent", "step")
+    _, x0s, _ = mascot.scenario_members(path, members=3, seed=7)
+    np.testing.assert_array_equal(ds["x0"].values, x0s)
+    assert summary["success_rate"] == 1.0 and summary["seed"] == 7
+    assert summary["final_spread"]["q50"] == pytest.approx(float(np.median(ds["final_spread"])))
+    assert (out / "ensemble_spread.png").stat().st_size > 1000
+    assert json.loads((out / "metrics.json").read_text())["members"] == 3
+    code, _, err = run_cli(argv, capsys)  # existing results are kept
+    assert code == 2 and "--force" in err
+
+
+def test_cli_ensemble_refuses_a_file_without_random_initial_values(tmp_path, capsys):
+    out = tmp_path / "ens"
+    argv = ["ensemble", scenario_file(tmp_path, fixed=True), "--members", 2, "--out", out]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 2 and "initial.x0" in err and "uniform" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    code, _, err = run_cli(
+        ["ensemble", scenario_file(tmp_path), "--members", 0, "--out", out], capsys
+    )
+    assert code == 2 and "members must be an integer >= 1" in err
