@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import subprocess
-import sys
 from pathlib import Path
+
+from _child import run_child
 
 HERE = Path(__file__).resolve().parent
 
@@ -61,15 +61,7 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|")
     for B in args.members:
-        proc = subprocess.run(
-            [sys.executable, "-c", WORKER, str(B), str(args.t1), str(args.seed)],
-            capture_output=True,
-            text=True,
-        )
-        lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
-        if not lines:
-            raise RuntimeError(f"B = {B} failed:\n{proc.stderr[-2000:]}")
-        r = json.loads(lines[0][7:])
+        r = run_child(WORKER, B, args.t1, args.seed)
         rows.append(r)
         print(
             f"| {B} | {r['first_call_s']:.1f} | {r['second_call_s']:.1f} | "

@@ -618,7 +618,9 @@ def _run(args, quick, cold_runs, reps, cap, ladder, log) -> int:
     out_path = Path(args.out)
 
     def save():
-        out_path.write_text(json.dumps(results, indent=1, default=float))
+        # paths inside the checkout are written relative to it: the file names no machine
+        text = json.dumps(results, indent=1, default=float)
+        out_path.write_text(text.replace(json.dumps(str(ROOT) + "/")[1:-1], ""))
 
     for key in args.cases:
         case = CASES[key]

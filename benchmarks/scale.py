@@ -15,11 +15,10 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+from _child import run_child
 
 HERE = Path(__file__).resolve().parent
 
@@ -62,19 +61,6 @@ print("RESULT " + json.dumps(out))
 """
 
 
-def run_size(n: int, t1: float, seed: int, timeout: float) -> dict:
-    proc = subprocess.run(
-        [sys.executable, "-c", WORKER, str(n), str(t1), str(seed)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-    for line in proc.stdout.splitlines():
-        if line.startswith("RESULT "):
-            return json.loads(line[7:])
-    raise RuntimeError(f"n = {n} failed:\n{proc.stderr[-2000:]}")
-
-
 def slope(x, y) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
@@ -94,7 +80,7 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
-        r = run_size(n, args.t1, args.seed, args.timeout)
+        r = run_child(WORKER, n, args.t1, args.seed, timeout=args.timeout)
         r["per_sim_second_s"] = r["run_s"] / args.t1
         r["us_per_step_per_agent"] = 1e6 * r["run_s"] / r["steps"] / n
         rows.append(r)

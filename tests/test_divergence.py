@@ -58,3 +58,5 @@ def test_max_steps_stops_cleanly_without_throw():
     assert not r.complete
     assert "maximum number of steps" in r.message
     assert r.stats["steps"] == 20
+    # even without a rejected step the message says which agent and signal limit the step
+    assert r.diverged["agent"] in (1, 2, 3) and f"agent {r.diverged['agent']}, signal" in r.message

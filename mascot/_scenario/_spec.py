@@ -1082,7 +1082,10 @@ def _polynomial(lam) -> str:
 
 def _solver(ctx, data) -> RosenbrockW:
     s = _table(ctx, data, "solver", "")
-    choices = {"jacobian": ("autodiff", "finite_difference"), "coupling": ("auto", "exact", "none")}
+    choices = {
+        "jacobian": ("autodiff", "finite_difference"),
+        "coupling": ("auto", "exact", "krylov", "none"),
+    }
     _unknown(ctx, s, ("rtol", "atol", "max_steps", *choices), "solver")
     kw: dict[str, Any] = {}
     for key in ("rtol", "atol"):

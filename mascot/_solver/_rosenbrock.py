@@ -48,7 +48,8 @@ def _check_tol(name: str, value, *, positive: bool = True) -> float:
     return float(value)
 
 
-EXACT_COUPLING_MAX_AGENTS = 400
+EXACT_COUPLING_MAX_AGENTS = 100
+KRYLOV_RESTART, KRYLOV_CYCLES = 20, 2
 
 
 class RosenbrockW(AbstractSolver):
@@ -62,9 +63,12 @@ class RosenbrockW(AbstractSolver):
     matter: once ``1/epsilon`` has grown the fast modes reach ``-4e6`` (m = 3) and a
     finite-difference block is not accurate enough for a step of ``1e-2`` there (the third-order
     network then needs about 100x more steps). ``coupling="exact"`` adds the neighbour coupling to
-    the linear solves (a capacitance system of size ``n``: the Jacobian is then exact),
-    ``"none"`` drops it (block-diagonal, right for W-methods and huge networks), ``"auto"``
-    takes ``"exact"`` up to ``EXACT_COUPLING_MAX_AGENTS`` agents.
+    the linear solves (a capacitance system of size ``n``, factorised densely: the Jacobian is
+    then exact); ``"krylov"`` solves the same capacitance system by GMRES with sparse products
+    (``O(edges)`` per iteration, no ``n x n`` matrix; as exact as ``"exact"`` to about
+    ``1e-12``, for large networks); ``"none"`` drops it (block-diagonal: many more steps, for
+    experiments). ``"auto"`` takes ``"exact"`` up to ``EXACT_COUPLING_MAX_AGENTS`` agents and
+    ``"krylov"`` above.
 
     The error norm is the largest per-agent RMS of ``err / (atol + rtol |y|)``: every agent is
     integrated to the tolerance, however many agents the network has.
@@ -97,8 +101,10 @@ class RosenbrockW(AbstractSolver):
             raise MascotError(
                 f"jacobian must be 'autodiff' or 'finite_difference', got {self.jacobian!r}"
             )
-        if self.coupling not in ("auto", "exact", "none"):
-            raise MascotError(f"coupling must be 'auto', 'exact' or 'none', got {self.coupling!r}")
+        if self.coupling not in ("auto", "exact", "krylov", "none"):
+            raise MascotError(
+                f"coupling must be 'auto', 'exact', 'krylov' or 'none', got {self.coupling!r}"
+            )
         if isinstance(self.jacobian_every, bool) or not isinstance(self.jacobian_every, int):
             raise MascotError(f"jacobian_every must be an int, got {self.jacobian_every!r}")
         if self.jacobian_every < 1:
@@ -217,6 +223,9 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
     exact = solver.coupling == "exact" or (
         solver.coupling == "auto" and problem.n <= EXACT_COUPLING_MAX_AGENTS
     )
+    krylov = solver.coupling == "krylov" or (
+        solver.coupling == "auto" and problem.n > EXACT_COUPLING_MAX_AGENTS
+    )
     adjacency = problem.adjacency() if exact else None
     a_mat, c_mat = jnp.asarray(tab.a), jnp.asarray(tab.C)
 
@@ -240,10 +249,16 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
             f, u = problem.rhs_and_control(st.t, st.y)
             return f, u, st.jac, st.f_t, st.f_s
 
+        def kept():
+            return st.f, no_u, st.jac, st.f_t, st.f_s
+
+        # with fresh blocks at every step (the default) the field alone is never due: one
+        # branch less to compile
+        otherwise = (
+            kept if solver.jacobian_every == 1 else lambda: jax.lax.cond(due, field_only, kept)
+        )
         f, u, jac, f_t, f_s = jax.lax.cond(
-            due_jac,
-            lambda: problem.linearise(st.t, st.y, solver.jacobian),
-            lambda: jax.lax.cond(due, field_only, lambda: (st.f, no_u, st.jac, st.f_t, st.f_s)),
+            due_jac, lambda: problem.linearise(st.t, st.y, solver.jacobian), otherwise
         )
         ok = _finite((f, jac, f_t, f_s))
         first = st.h < 0
@@ -337,6 +352,32 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
                     for a, pv, idx in zip(v, p_vec, problem.index, strict=True)
                 )
 
+        elif krylov:
+            # the same capacitance system, solved by GMRES with sparse products (O(edges))
+            p_vec = block_solve(st.f_s)
+            q = problem.scatter([pv[:, 0] for pv in p_vec])
+
+            def capacitance(z):
+                return z - q * problem.neighbour_sum(z)
+
+            def solve(rhs):
+                v = block_solve(rhs)
+                b = problem.scatter([a[:, 0] for a in v])
+                z, _ = jax.scipy.sparse.linalg.gmres(
+                    capacitance,
+                    b,
+                    x0=b,
+                    tol=1e-13,
+                    atol=0.0,
+                    restart=KRYLOV_RESTART,
+                    maxiter=KRYLOV_CYCLES,
+                )
+                az = problem.neighbour_sum(z)
+                return tuple(
+                    a + pv * az[idx][:, None]
+                    for a, pv, idx in zip(v, p_vec, problem.index, strict=True)
+                )
+
         else:
             solve = block_solve
 
@@ -388,7 +429,10 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
         steps = st.steps + 1
         status = jnp.where(collapse, STEP_COLLAPSE, st.status)
         status = jnp.where((status == RUNNING) & (steps >= solver.max_steps), MAX_STEPS, status)
-        worst = jnp.where(accept, st.worst, _flat_worst(scaled(err, st.y, st.y)))
+        # where the step size is limited: on a rejection, and when the step budget runs out
+        # (the component with the largest scaled error of the last step)
+        limited = ~accept | (status == MAX_STEPS)
+        worst = jnp.where(limited, _flat_worst(scaled(err, st.y, st.y)), st.worst)
         return eqx.tree_at(
             lambda q: (
                 q.t,
