@@ -15,9 +15,9 @@ from jaxtyping import ArrayLike
 
 from ._ensemble_result import EnsembleResult
 from ._errors import MascotError
-from ._network import ClosedLoop, Network
+from ._network import ClosedLoop, Network, _stack
 from ._result import SimulationResult
-from ._simulate import initial_values, output_grid
+from ._simulate import checked_solver, initial_values, output_grid
 from ._solver._rosenbrock import DONE, RUNNING, RosenbrockW, advance, initial_state
 
 
@@ -30,10 +30,6 @@ def _advance_all(closed, solver, groups, state, t_end):
     """Advance every member to ``t_end`` (members that stopped stay where they are)."""
     run = jax.vmap(_member_advance, in_axes=(None, None, 0, 0, None))
     return run(closed, solver, groups, state, t_end)
-
-
-def _stack(trees):
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
 def _networks(network: Network | Sequence[Network], members: int | None) -> list[Network]:
@@ -98,11 +94,7 @@ def simulate_ensemble(
     that diverges stops while the others go on. ``progress(t, t1)`` reports the slowest member.
     """
     jax.config.update("jax_enable_x64", True)
-    solver = RosenbrockW() if solver is None else solver
-    if not isinstance(solver, RosenbrockW):
-        raise MascotError(f"solver must be a RosenbrockW, got {type(solver).__name__}")
-    if not (isinstance(chunks, int) and chunks >= 1):
-        raise MascotError(f"chunks must be an int >= 1, got {chunks!r}")
+    solver = checked_solver(solver, chunks)
     x0_arr = np.asarray(x0, dtype=float)
     if members is None and isinstance(network, Network):
         if x0_arr.ndim != 3:
@@ -119,10 +111,13 @@ def simulate_ensemble(
     groups, states, gammas, xi0_used = [], [], [], []
     for b, (net, x, xi) in enumerate(zip(nets, x0s, xi0s, strict=True)):
         try:
-            gam, xi_b, _, y0 = initial_values(net, x, xi0=xi, closed=closed_by_net.get(id(net)))
+            # one closed loop per distinct network, built the first time it is met
+            gam, xi_b, closed, y0 = initial_values(
+                net, x, xi0=xi, closed=closed_by_net.get(id(net))
+            )
         except MascotError as err:
             raise MascotError(f"member {b + 1}: {err}") from None
-        closed = closed_by_net.setdefault(id(net), ClosedLoop(net, gam))
+        closed_by_net[id(net)] = closed
         const_gamma = [jnp.asarray(gam[g.idx]) for g in closed.groups]
         groups.append(
             eqx.tree_at(

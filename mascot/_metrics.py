@@ -56,9 +56,7 @@ def metrics(
     peak_u = np.maximum(result.peak_u, np.nanmax(np.abs(ds["u"].values), axis=0))
     peak_x = np.maximum(result.peak_x, np.nanmax(np.abs(ds["x"].values), axis=0))
     out: dict[str, Any] = {
-        "complete": result.complete,
-        "message": result.message,
-        "t_final": result.t_final,
+        **_run_facts(result),
         "spread_initial": initial,
         "spread_final": float(spread[-1]),
         "spread_reduction": initial / float(spread[-1]) if spread[-1] > 0 else None,
@@ -70,9 +68,6 @@ def metrics(
         "peak_abs_x_max_per_step": np.max(peak_x, axis=0).tolist(),
         "final_abs_z": np.abs(ds["z"].values[-1]).tolist(),
         "all_finite": finite,
-        "case": result.network.topology.case,
-        "gamma": result.gammas.tolist(),
-        "solver": dict(result.stats),
     }
     roots = result.network.topology.roots
     if len(roots) == 1:
@@ -81,18 +76,27 @@ def metrics(
         out["root"] = root
         out["root_gamma"] = gamma
         out["final_distance_to_root_gamma"] = np.abs(result.y[-1] - gamma).tolist()
-    if result.diverged:
-        out["diverged"] = dict(result.diverged)
     return out
+
+
+def _run_facts(result: SimulationResult) -> dict[str, Any]:
+    """What every run reports, with or without a trajectory (and where it diverged)."""
+    return {
+        "complete": result.complete,
+        "message": result.message,
+        "t_final": result.t_final,
+        "case": result.network.topology.case,
+        "gamma": result.gammas.tolist(),
+        "solver": dict(result.stats),
+        **({"diverged": dict(result.diverged)} if result.diverged else {}),
+    }
 
 
 def _without_trajectory(result: SimulationResult) -> dict[str, Any]:
     """The metrics of a run that failed before its first output time (for example a vector
     field that is not finite at ``t0``): what the solver knows, every trajectory value ``None``."""
-    out: dict[str, Any] = {
-        "complete": result.complete,
-        "message": result.message,
-        "t_final": result.t_final,
+    return {
+        **_run_facts(result),
         "spread_initial": None,
         "spread_final": None,
         "spread_reduction": None,
@@ -104,10 +108,4 @@ def _without_trajectory(result: SimulationResult) -> dict[str, Any]:
         "peak_abs_x_max_per_step": np.max(result.peak_x, axis=0).tolist(),
         "final_abs_z": None,
         "all_finite": False,
-        "case": result.network.topology.case,
-        "gamma": result.gammas.tolist(),
-        "solver": dict(result.stats),
     }
-    if result.diverged:
-        out["diverged"] = dict(result.diverged)
-    return out

@@ -6,6 +6,7 @@ nothing is shown, nothing global is touched and a figure is freed once unreferen
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 
 import networkx as nx
@@ -360,12 +361,9 @@ def plot_ensemble_spread(ds: xr.Dataset) -> Figure:
     spread = np.where(spread > 0, spread, np.nan)
     for row in spread[:200]:  # enough lines to show the family, not a solid block
         ax.plot(t, row, color="0.6", linewidth=0.4, alpha=0.5)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, med, hi = np.nanquantile(spread, [0.05, 0.5, 0.95], axis=0)
+    with warnings.catch_warnings():  # times that no member reached are all-NaN columns
+        warnings.simplefilter("ignore", RuntimeWarning)
+        lo, med, hi = np.nanquantile(spread, [0.05, 0.5, 0.95], axis=0)
     ax.fill_between(t, lo, hi, color="tab:blue", alpha=0.25, label="5-95 % of members")
     ax.plot(t, med, color="tab:blue", linewidth=1.6, label="median")
     ax.set_yscale("log")

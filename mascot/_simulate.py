@@ -66,6 +66,17 @@ def output_grid(t0: float, t1: float, ts: ArrayLike | None) -> np.ndarray:
     return grid
 
 
+def checked_solver(solver: AbstractSolver | None, chunks: int) -> RosenbrockW:
+    """The solver to use (default :class:`RosenbrockW`), with ``chunks`` (how many pieces the
+    run is cut into for progress reports) validated."""
+    solver = RosenbrockW() if solver is None else solver
+    if not isinstance(solver, RosenbrockW):
+        raise MascotError(f"solver must be a RosenbrockW, got {type(solver).__name__}")
+    if not (isinstance(chunks, int) and chunks >= 1):
+        raise MascotError(f"chunks must be an int >= 1, got {chunks!r}")
+    return solver
+
+
 def initial_values(
     network: Network,
     x0: ArrayLike,
@@ -144,13 +155,9 @@ def simulate(
     Peaks of ``|u|`` and ``|x|`` are taken over every accepted step, not only the output grid.
     """
     jax.config.update("jax_enable_x64", True)
-    solver = RosenbrockW() if solver is None else solver
-    if not isinstance(solver, RosenbrockW):
-        raise MascotError(f"solver must be a RosenbrockW, got {type(solver).__name__}")
+    solver = checked_solver(solver, chunks)
     t0, t1 = float(t0), float(t1)
     grid = output_grid(t0, t1, ts)
-    if not (isinstance(chunks, int) and chunks >= 1):
-        raise MascotError(f"chunks must be an int >= 1, got {chunks!r}")
     gam, xi0_used, closed, y0 = initial_values(
         network, x0, xi0=xi0, k0=k0, zeta0=zeta0, theta_hat0=theta_hat0
     )

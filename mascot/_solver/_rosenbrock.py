@@ -335,43 +335,35 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
         def block_solve(rhs):
             return tuple(batched_matvec(mi, r) for mi, r in zip(inverses, rhs, strict=True))
 
-        if exact:
+        if exact or krylov:
             # (M_D - B A C) x = r with M_D the blocks, B = df/ds, C picks y = x_1: solve the
-            # n x n capacitance system (I - diag(q) A) z = C M_D^-1 r for z = C x.
+            # n x n capacitance system (I - diag(q) A) z = C M_D^-1 r for z = C x, densely
+            # (LU) or by GMRES with sparse products (O(edges) per iteration).
             p_vec = block_solve(st.f_s)
             q = problem.scatter([pv[:, 0] for pv in p_vec])
-            K = jnp.eye(q.shape[0], dtype=q.dtype) - q[:, None] * adjacency
-            k_lu = jsl.lu_factor(K)
+            if exact:
+                k_lu = jsl.lu_factor(jnp.eye(q.shape[0], dtype=q.dtype) - q[:, None] * adjacency)
+
+                def capacitance_solve(b):
+                    return jsl.lu_solve(k_lu, b)
+
+            else:
+
+                def capacitance_solve(b):
+                    z, _ = jax.scipy.sparse.linalg.gmres(
+                        lambda z: z - q * problem.neighbour_sum(z),
+                        b,
+                        x0=b,
+                        tol=1e-13,
+                        atol=0.0,
+                        restart=KRYLOV_RESTART,
+                        maxiter=KRYLOV_CYCLES,
+                    )
+                    return z
 
             def solve(rhs):
                 v = block_solve(rhs)
-                z = jsl.lu_solve(k_lu, problem.scatter([a[:, 0] for a in v]))
-                az = problem.neighbour_sum(z)
-                return tuple(
-                    a + pv * az[idx][:, None]
-                    for a, pv, idx in zip(v, p_vec, problem.index, strict=True)
-                )
-
-        elif krylov:
-            # the same capacitance system, solved by GMRES with sparse products (O(edges))
-            p_vec = block_solve(st.f_s)
-            q = problem.scatter([pv[:, 0] for pv in p_vec])
-
-            def capacitance(z):
-                return z - q * problem.neighbour_sum(z)
-
-            def solve(rhs):
-                v = block_solve(rhs)
-                b = problem.scatter([a[:, 0] for a in v])
-                z, _ = jax.scipy.sparse.linalg.gmres(
-                    capacitance,
-                    b,
-                    x0=b,
-                    tol=1e-13,
-                    atol=0.0,
-                    restart=KRYLOV_RESTART,
-                    maxiter=KRYLOV_CYCLES,
-                )
+                z = capacitance_solve(problem.scatter([a[:, 0] for a in v]))
                 az = problem.neighbour_sum(z)
                 return tuple(
                     a + pv * az[idx][:, None]
