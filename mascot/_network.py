@@ -20,6 +20,8 @@ from ._graph import Topology
 from ._reference import ReferenceGenerator
 
 _PROBES = 7
+# Up to this many agents the neighbour sums are one dense product with the adjacency matrix.
+DENSE_MAX_AGENTS = 100
 
 
 class Network(eqx.Module):
@@ -136,9 +138,12 @@ class ClosedLoop(eqx.Module):
     design: BacksteppingDesign
     groups: tuple[_Group, ...]
     n: int = eqx.field(static=True)
+    # agent order -> position in the concatenated groups (None: the groups are already in order)
+    order: tuple[int, ...] | None = eqx.field(static=True)
     senders: Array
     receivers: Array
     weights: Array
+    dense: Array | None  # the (n, n) adjacency matrix of a small network (one product per sum)
 
     def __init__(self, network: Network, gammas: np.ndarray):
         n, m = network.n, network.m
@@ -171,19 +176,28 @@ class ClosedLoop(eqx.Module):
         self.design = network.design
         self.groups = tuple(groups)
         self.n = n
+        concat = np.concatenate([g.idx for g in groups])
+        identity = np.array_equal(concat, np.arange(n))
+        self.order = None if identity else tuple(int(k) for k in np.argsort(concat))
         topo = network.topology
         self.senders = jnp.asarray(topo.senders)
         self.receivers = jnp.asarray(topo.receivers)
         self.weights = jnp.asarray(topo.weights)
+        self.dense = jnp.asarray(topo.adjacency) if n <= DENSE_MAX_AGENTS else None
 
     def neighbour_sum(self, z: Float[Array, " n"]) -> Float[Array, " n"]:
-        """``sum_j a_ij z_j`` for an agent-ordered vector ``z``."""
+        """``sum_j a_ij z_j`` for an agent-ordered vector ``z``: one dense product for a small
+        network, a sparse sum over the edges for a large one."""
+        if self.dense is not None:
+            return jnp.sum(self.dense * z[None, :], axis=1)
         return jax.ops.segment_sum(
             self.weights * z[self.senders], self.receivers, num_segments=self.n
         )
 
     def adjacency(self) -> Float[Array, "n n"]:
         """The dense ``(n, n)`` adjacency matrix (for the exact coupling of small networks)."""
+        if self.dense is not None:
+            return self.dense
         return jnp.zeros((self.n, self.n)).at[self.receivers, self.senders].add(self.weights)
 
     @property
@@ -198,18 +212,18 @@ class ClosedLoop(eqx.Module):
 
     def outputs(self, y: tuple[Array, ...]) -> Float[Array, " n"]:
         """``y_i = x_{i,1}`` of every agent, in agent order."""
-        out = jnp.zeros(self.n, dtype=y[0].dtype)
-        for g, w in zip(self.groups, y, strict=True):
-            out = out.at[g.idx].set(w[..., 0])
-        return out
+        return self.scatter([w[..., 0] for w in y])
+
+    def gather(self, z: Array) -> tuple[Array, ...]:
+        """Split an agent-ordered array (agents first) into the groups: inverse of
+        :meth:`scatter`."""
+        if len(self.groups) == 1 and self.order is None:
+            return (z,)
+        return tuple(z[g.idx] for g in self.groups)
 
     def neighbour_sums(self, y: tuple[Array, ...]) -> tuple[Array, ...]:
-        """``s_i = sum_j a_ij y_j`` for each group's agents (a sparse sum over the edges)."""
-        outs = self.outputs(y)
-        s = jax.ops.segment_sum(
-            self.weights * outs[self.senders], self.receivers, num_segments=self.n
-        )
-        return tuple(s[g.idx] for g in self.groups)
+        """``s_i = sum_j a_ij y_j`` for each group's agents."""
+        return self.gather(self.neighbour_sum(self.outputs(y)))
 
     # -- one agent ------------------------------------------------------------------------
 
@@ -300,11 +314,7 @@ class ClosedLoop(eqx.Module):
 
     def scatter(self, per_group: Sequence[Array], axis: int = 0) -> Array:
         """Reassemble per-group arrays (agents on ``axis``) into agent order."""
-        first = per_group[0]
-        shape = list(first.shape)
-        shape[axis] = self.n
-        out = jnp.zeros(shape, dtype=first.dtype)
-        for g, a in zip(self.groups, per_group, strict=True):
-            idx = (slice(None),) * axis + (g.idx,)
-            out = out.at[idx].set(a)
-        return out
+        joined = per_group[0] if len(per_group) == 1 else jnp.concatenate(per_group, axis=axis)
+        if self.order is None:
+            return joined
+        return jnp.take(joined, np.asarray(self.order), axis=axis)

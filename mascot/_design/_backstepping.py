@@ -221,15 +221,24 @@ def _drift(ctx: _Context, w, xid, info, upto: int):
     compute: ``xi'``, the adaptive laws of steps ``<= upto`` and the known dynamics
     ``x'_q = g_q x_{q+1}`` of known-gain steps."""
     lay = ctx.layout
-    drift = jnp.zeros_like(w).at[lay.xi].set(xid)
-    for q in range(1, min(upto, lay.known) + 1):
-        drift = drift.at[q - 1].set(ctx.design.known_gains[q - 1] * w[q])
-    for j, q in enumerate(range(lay.known + 1, upto + 1)):
-        drift = drift.at[lay.k.start + j].set(info["k_dot"][j])
-        drift = drift.at[lay.theta(q)].set(info["theta_hat_dot"][j])
-    for q in range(1, upto + 1):
-        drift = drift.at[lay.zeta.start + q - 1].set(info["zeta_dot"][q - 1])
-    return drift
+    zero = jnp.zeros((), w.dtype)
+    # assembled in layout order (x, xi, k, zeta, theta_hat) as one concatenation
+    x_part = [
+        ctx.design.known_gains[q - 1] * w[q] if q <= min(upto, lay.known) else zero
+        for q in range(1, lay.m + 1)
+    ]
+    n_adaptive = max(upto - lay.known, 0)
+    k_part = [info["k_dot"][j] for j in range(n_adaptive)]
+    k_part += [zero] * (lay.m - lay.known - n_adaptive)
+    zeta_part = [info["zeta_dot"][q - 1] if q <= upto else zero for q in range(1, lay.m + 1)]
+    theta_part = [
+        info["theta_hat_dot"][q - lay.known - 1]
+        if q <= upto
+        else jnp.zeros(lay.theta_dim(q), w.dtype)
+        for q in lay.unknown_steps
+    ]
+    scalars = jnp.stack(x_part + [xid[q] for q in range(lay.m)] + k_part + zeta_part)
+    return jnp.concatenate([scalars, *theta_part])
 
 
 def control(

@@ -14,11 +14,10 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 from jaxtyping import Array, Float, Int
 
 from .._errors import MascotError
-from ._linalg import batched_inverse, batched_matvec
+from ._linalg import UNROLL_MAX, batched_inverse, batched_matvec
 from ._tableau import RODAS5P, RosenbrockTableau
 
 # Status codes of a run.
@@ -227,7 +226,6 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
         solver.coupling == "auto" and problem.n > EXACT_COUPLING_MAX_AGENTS
     )
     adjacency = problem.adjacency() if exact else None
-    a_mat, c_mat = jnp.asarray(tab.a), jnp.asarray(tab.C)
 
     def scaled(e, y, y_new):
         return tuple(
@@ -342,10 +340,16 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
             p_vec = block_solve(st.f_s)
             q = problem.scatter([pv[:, 0] for pv in p_vec])
             if exact:
-                k_lu = jsl.lu_factor(jnp.eye(q.shape[0], dtype=q.dtype) - q[:, None] * adjacency)
+                cap = jnp.eye(q.shape[0], dtype=q.dtype) - q[:, None] * adjacency
+                # small: unrolled Gauss-Jordan (no library call); larger: LU (O(n^3 / 3))
+                k_inv = (
+                    batched_inverse(cap[None])[0]
+                    if q.shape[0] <= UNROLL_MAX
+                    else jnp.linalg.inv(cap)
+                )
 
                 def capacitance_solve(b):
-                    return jsl.lu_solve(k_lu, b)
+                    return k_inv @ b
 
             else:
 
@@ -364,38 +368,43 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
             def solve(rhs):
                 v = block_solve(rhs)
                 z = capacitance_solve(problem.scatter([a[:, 0] for a in v]))
-                az = problem.neighbour_sum(z)
-                return tuple(
-                    a + pv * az[idx][:, None]
-                    for a, pv, idx in zip(v, p_vec, problem.index, strict=True)
-                )
+                az = problem.gather(problem.neighbour_sum(z))
+                return tuple(a + pv * azg[:, None] for a, pv, azg in zip(v, p_vec, az, strict=True))
 
         else:
             solve = block_solve
 
-        def stage_rhs(i, us, fi):
-            corr = tuple(jnp.tensordot(c_mat[i], u, axes=1) / h for u in us)
-            return tuple(
-                fa + ca + h * jnp.asarray(tab.d)[i] * ft
-                for fa, ca, ft in zip(fi, corr, st.f_t, strict=True)
-            )
+        def combine(base, coeffs, us, scale=None):
+            """``base + scale * sum_j coeffs[j] u_j``, the tableau's numbers as constants (the
+            stages are unrolled: XLA fuses this into one elementwise operation per group);
+            ``base`` itself (``None`` for none) when there is no term."""
+            terms = [(float(cj), uj) for cj, uj in zip(coeffs, us, strict=True) if cj != 0.0]
+            if not terms:
+                return base
+            out = []
+            for g in range(len(us[0])):
+                acc = sum(cj * uj[g] for cj, uj in terms[1:]) + terms[0][0] * terms[0][1][g]
+                acc = acc if scale is None else acc * scale
+                out.append(acc if base is None else base[g] + acc)
+            return tuple(out)
 
-        us0 = tuple(jnp.zeros((s,) + a.shape, a.dtype) for a in st.y)
-        u1 = solve(stage_rhs(0, us0, st.f))
-        us = tuple(b.at[0].set(v) for b, v in zip(us0, u1, strict=True))
-
-        def stage(i, us):
-            yi = tuple(
-                a + jnp.tensordot(a_mat[i], u, axes=1) for a, u in zip(st.y, us, strict=True)
-            )
-            fi = problem.rhs(st.t + jnp.asarray(tab.c)[i] * h, yi)
-            ui = solve(stage_rhs(i, us, fi))
-            return tuple(b.at[i].set(v) for b, v in zip(us, ui, strict=True))
-
-        us = jax.lax.fori_loop(1, s, stage, us)
-        m, me = jnp.asarray(tab.m), jnp.asarray(tab.m_error)
-        y_new = tuple(a + jnp.tensordot(m, u, axes=1) for a, u in zip(st.y, us, strict=True))
-        err = tuple(jnp.tensordot(me, u, axes=1) for u in us)
+        us: list[tuple[Array, ...]] = []
+        for i in range(s):
+            if i == 0:
+                fi = st.f
+            else:
+                yi = combine(st.y, tab.a[i, :i], us)
+                fi = problem.rhs(st.t + float(tab.c[i]) * h, yi)
+            rhs = combine(fi, tab.C[i, :i], us, 1.0 / h)
+            if tab.d[i] != 0.0:
+                rhs = tuple(
+                    r + (float(tab.d[i]) * h) * ft for r, ft in zip(rhs, st.f_t, strict=True)
+                )
+            us.append(solve(rhs))
+        y_new = combine(st.y, tab.m, us)
+        err = combine(None, tab.m_error, us)
+        if err is None:
+            err = tuple(jnp.zeros_like(a) for a in st.y)
         return y_new, err
 
     def step(st: LoopState) -> LoopState:
