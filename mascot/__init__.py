@@ -12,6 +12,9 @@ integrate -> metrics -> plots.
 
 import jax as _jax
 
+from . import _xla
+
+_xla.configure()
 _jax.config.update("jax_enable_x64", True)
 
 from ._agent import AbstractDisturbance as AbstractDisturbance

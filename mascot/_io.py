@@ -239,7 +239,8 @@ def write_results(
         (tmp / METRICS).write_text(text, encoding="utf-8")
         (tmp / SCENARIO).write_text(scenario_text, encoding="utf-8")
         for name, fig in figures.items():
-            fig.savefig(tmp / f"{name}.png", dpi=120, bbox_inches="tight")
+            # the figures use constrained layout: no second "tight" drawing pass needed
+            fig.savefig(tmp / f"{name}.png", dpi=120)
         for file in tmp.iterdir():
             _fsync(file)
         _fsync(tmp)

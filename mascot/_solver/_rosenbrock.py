@@ -374,37 +374,33 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
         else:
             solve = block_solve
 
-        def combine(base, coeffs, us, scale=None):
-            """``base + scale * sum_j coeffs[j] u_j``, the tableau's numbers as constants (the
-            stages are unrolled: XLA fuses this into one elementwise operation per group);
-            ``base`` itself (``None`` for none) when there is no term."""
-            terms = [(float(cj), uj) for cj, uj in zip(coeffs, us, strict=True) if cj != 0.0]
-            if not terms:
-                return base
-            out = []
-            for g in range(len(us[0])):
-                acc = sum(cj * uj[g] for cj, uj in terms[1:]) + terms[0][0] * terms[0][1][g]
-                acc = acc if scale is None else acc * scale
-                out.append(acc if base is None else base[g] + acc)
-            return tuple(out)
+        # Stage 0 uses the field at (t, y) that refresh() evaluated; stages 1..s-1 run in a
+        # rolled loop (traced and compiled once: unrolling them costs 2-3 s of compilation
+        # for a few percent of run time).
+        a_mat, c_mat, d_vec, c_vec = (jnp.asarray(v) for v in (tab.a, tab.C, tab.d, tab.c))
+        u0 = solve(
+            tuple(fa + (h * float(tab.d[0])) * ft for fa, ft in zip(st.f, st.f_t, strict=True))
+        )
+        us0 = tuple(
+            jnp.zeros((s,) + a.shape, a.dtype).at[0].set(v) for a, v in zip(st.y, u0, strict=True)
+        )
 
-        us: list[tuple[Array, ...]] = []
-        for i in range(s):
-            if i == 0:
-                fi = st.f
-            else:
-                yi = combine(st.y, tab.a[i, :i], us)
-                fi = problem.rhs(st.t + float(tab.c[i]) * h, yi)
-            rhs = combine(fi, tab.C[i, :i], us, 1.0 / h)
-            if tab.d[i] != 0.0:
-                rhs = tuple(
-                    r + (float(tab.d[i]) * h) * ft for r, ft in zip(rhs, st.f_t, strict=True)
-                )
-            us.append(solve(rhs))
-        y_new = combine(st.y, tab.m, us)
-        err = combine(None, tab.m_error, us)
-        if err is None:
-            err = tuple(jnp.zeros_like(a) for a in st.y)
+        def stage(i, us):
+            yi = tuple(
+                a + jnp.tensordot(a_mat[i], u, axes=1) for a, u in zip(st.y, us, strict=True)
+            )
+            fi = problem.rhs(st.t + c_vec[i] * h, yi)
+            rhs = tuple(
+                fa + jnp.tensordot(c_mat[i], u, axes=1) / h + (h * d_vec[i]) * ft
+                for fa, u, ft in zip(fi, us, st.f_t, strict=True)
+            )
+            ui = solve(rhs)
+            return tuple(b.at[i].set(v) for b, v in zip(us, ui, strict=True))
+
+        us = jax.lax.fori_loop(1, s, stage, us0)
+        m_vec, me_vec = jnp.asarray(tab.m), jnp.asarray(tab.m_error)
+        y_new = tuple(a + jnp.tensordot(m_vec, u, axes=1) for a, u in zip(st.y, us, strict=True))
+        err = tuple(jnp.tensordot(me_vec, u, axes=1) for u in us)
         return y_new, err
 
     def step(st: LoopState) -> LoopState:
