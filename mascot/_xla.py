@@ -6,7 +6,9 @@ CPU fusion emitters compile such a loop about 1.5 times slower and run it no fas
 faster steps; see the README's Performance section), so mascot switches them off for the CPU
 when it is imported before JAX has created its backends. A choice the user made in
 ``XLA_FLAGS`` always wins, and ``MASCOT_XLA_DEFAULTS=off`` leaves ``XLA_FLAGS`` alone.
-GPU compilation is not affected.
+GPU compilation is not affected. Runs dominated by arithmetic rather than by the number of
+operations (ensembles, networks of thousands of agents) are about 12 % faster with the default
+emitters: ``MASCOT_XLA_DEFAULTS=off`` before the import restores them.
 """
 
 from __future__ import annotations
