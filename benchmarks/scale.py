@@ -27,21 +27,7 @@ import json, resource, sys, time
 import numpy as np
 import mascot
 n, t1, seed = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
-spec = {
-    "name": f"example2_agents_{n}", "t1": t1, "seed": seed,
-    "graph": {"generator": "random", "n": n, "mean_in_degree": 2.0, "rooted": False},
-    "agents": {
-        "parameters": {"a": "0.6 + 0.4*sin(12.9898*i)**2", "b": "0.5 + 0.4*cos(78.233*i)**2",
-                       "th": "1 - 0.5*sin(37.719*i)"},
-        "phi": [["cos(x1)"], ["x1*sin(x2)"]],
-        "gains": ["a", "(-1)**i*b"],
-        "theta": ["th"],
-        "tau": ["0.3*sin(t + i)", "0.2*cos(t)"],
-    },
-    "design": {"c": [5.0, 5.0], "mu": [0.5, 0.5], "rho": [1.0, 1.0], "lambda": [1.0, 2.0]},
-    "initial": {"x0": {"uniform": [[-3.0, 3.0], [-1.5, 1.5]]}},
-    "output": {"points": 21},
-}
+spec = mascot._cases.random_example2_spec(n, t1=t1, seed=seed)
 t = time.perf_counter()
 sc = mascot.scenario_from_dict(spec, source="<scale>")
 build = time.perf_counter() - t

@@ -48,6 +48,33 @@ def third_order_spec(*, t1: float = 20.0) -> dict[str, Any]:
     return spec
 
 
+def random_example2_spec(n: int, *, t1: float, seed: int = 0, points: int = 21) -> dict[str, Any]:
+    """``n`` Example-2 agents (``phi_1 = cos x1``, ``phi_2 = x1 sin x2``) with per-agent gains,
+    parameters and disturbances that vary with the index ``i``, on a random digraph without a
+    root (mean in-degree 2), random initial values: the network of the scale benchmark and of
+    the coupling tests (not from the paper)."""
+    return {
+        "name": f"example2_agents_{n}",
+        "t1": t1,
+        "seed": seed,
+        "graph": {"generator": "random", "n": n, "mean_in_degree": 2.0, "rooted": False},
+        "agents": {
+            "parameters": {
+                "a": "0.6 + 0.4*sin(12.9898*i)**2",
+                "b": "0.5 + 0.4*cos(78.233*i)**2",
+                "th": "1 - 0.5*sin(37.719*i)",
+            },
+            "phi": [["cos(x1)"], ["x1*sin(x2)"]],
+            "gains": ["a", "(-1)**i*b"],
+            "theta": ["th"],
+            "tau": ["0.3*sin(t + i)", "0.2*cos(t)"],
+        },
+        "design": {"c": [5.0, 5.0], "mu": [0.5, 0.5], "rho": [1.0, 1.0], "lambda": [1.0, 2.0]},
+        "initial": {"x0": {"uniform": [[-3.0, 3.0], [-1.5, 1.5]]}},
+        "output": {"points": points},
+    }
+
+
 def paper_scenario(
     name: str,
     *,

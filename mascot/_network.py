@@ -217,7 +217,7 @@ class ClosedLoop(eqx.Module):
     def gather(self, z: Array) -> tuple[Array, ...]:
         """Split an agent-ordered array (agents first) into the groups: inverse of
         :meth:`scatter`."""
-        if len(self.groups) == 1 and self.order is None:
+        if len(self.groups) == 1:  # one group holds every agent, in agent order
             return (z,)
         return tuple(z[g.idx] for g in self.groups)
 

@@ -5,23 +5,9 @@ import numpy as np
 import pytest
 
 import mascot
+from mascot._cases import random_example2_spec
 
-SPEC = {
-    "name": "coupling",
-    "t1": 0.3,
-    "seed": 3,
-    "graph": {"generator": "random", "n": 24, "mean_in_degree": 2.0, "rooted": False},
-    "agents": {
-        "parameters": {"a": "0.6 + 0.4*sin(12.9898*i)**2", "b": "0.5 + 0.4*cos(78.233*i)**2"},
-        "phi": [["cos(x1)"], ["x1*sin(x2)"]],
-        "gains": ["a", "(-1)**i*b"],
-        "theta": ["1 - 0.5*sin(37.719*i)"],
-        "tau": ["0.3*sin(t + i)", "0.2*cos(t)"],
-    },
-    "design": {"c": [5.0, 5.0], "mu": [0.5, 0.5], "rho": [1.0, 1.0], "lambda": [1.0, 2.0]},
-    "initial": {"x0": {"uniform": [[-3.0, 3.0], [-1.5, 1.5]]}},
-    "output": {"points": 7},
-}
+SPEC = random_example2_spec(24, t1=0.3, seed=3, points=7)
 
 
 @pytest.fixture(scope="module")

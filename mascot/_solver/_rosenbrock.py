@@ -374,27 +374,27 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end) -> LoopState:
         else:
             solve = block_solve
 
+        a_mat, c_mat, d_vec, c_vec = (jnp.asarray(v) for v in (tab.a, tab.C, tab.d, tab.c))
+
+        def stage_rhs(i, us, fi):
+            return tuple(
+                fa + jnp.tensordot(c_mat[i], u, axes=1) / h + (h * d_vec[i]) * ft
+                for fa, u, ft in zip(fi, us, st.f_t, strict=True)
+            )
+
         # Stage 0 uses the field at (t, y) that refresh() evaluated; stages 1..s-1 run in a
         # rolled loop (traced and compiled once: unrolling them costs 2-3 s of compilation
         # for a few percent of run time).
-        a_mat, c_mat, d_vec, c_vec = (jnp.asarray(v) for v in (tab.a, tab.C, tab.d, tab.c))
-        u0 = solve(
-            tuple(fa + (h * float(tab.d[0])) * ft for fa, ft in zip(st.f, st.f_t, strict=True))
-        )
-        us0 = tuple(
-            jnp.zeros((s,) + a.shape, a.dtype).at[0].set(v) for a, v in zip(st.y, u0, strict=True)
-        )
+        zeros = tuple(jnp.zeros((s,) + a.shape, a.dtype) for a in st.y)
+        u0 = solve(stage_rhs(0, zeros, st.f))
+        us0 = tuple(b.at[0].set(v) for b, v in zip(zeros, u0, strict=True))
 
         def stage(i, us):
             yi = tuple(
                 a + jnp.tensordot(a_mat[i], u, axes=1) for a, u in zip(st.y, us, strict=True)
             )
             fi = problem.rhs(st.t + c_vec[i] * h, yi)
-            rhs = tuple(
-                fa + jnp.tensordot(c_mat[i], u, axes=1) / h + (h * d_vec[i]) * ft
-                for fa, u, ft in zip(fi, us, st.f_t, strict=True)
-            )
-            ui = solve(rhs)
+            ui = solve(stage_rhs(i, us, fi))
             return tuple(b.at[i].set(v) for b, v in zip(us, ui, strict=True))
 
         us = jax.lax.fori_loop(1, s, stage, us0)
