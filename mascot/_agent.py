@@ -199,7 +199,8 @@ class Agent(eqx.Module):
         m = self.order
         drive = jnp.concatenate([x[1:], jnp.reshape(u, (1,))])
         phis = jnp.stack([self.regressor(l, x[:l]) for l in range(1, m + 1)])
-        return self.gains * drive + phis @ self.theta + self.disturbance(t)
+        # sums of products, not dots: XLA fuses them with the rest of the vector field
+        return self.gains * drive + jnp.sum(phis * self.theta, axis=-1) + self.disturbance(t)
 
 
 def check_same_order(agents: Sequence[Agent]) -> int:

@@ -17,19 +17,70 @@ from ._ensemble_result import EnsembleResult
 from ._errors import MascotError
 from ._network import ClosedLoop, Network, _stack
 from ._result import SimulationResult
-from ._simulate import checked_solver, initial_values, output_grid
-from ._solver._rosenbrock import DONE, RUNNING, RosenbrockW, advance, initial_state
+from ._simulate import FIRST_ROUND_STEPS, checked_solver, initial_values, next_round, output_grid
+from ._solver._rosenbrock import DONE, RUNNING, RosenbrockW, advance, initial_state, unfinished
+
+# Batches of fewer members are not made smaller when members finish.
+COMPACT_MIN = 32
 
 
-def _member_advance(closed: ClosedLoop, solver, groups, state, t_end):
-    return advance(eqx.tree_at(lambda c: c.groups, closed, groups), solver, state, t_end)
+def _member_advance(closed: ClosedLoop, solver, groups, state, t_end, step_limit):
+    return advance(
+        eqx.tree_at(lambda c: c.groups, closed, groups), solver, state, t_end, step_limit
+    )
 
 
 @eqx.filter_jit
-def _advance_all(closed, solver, groups, state, t_end):
-    """Advance every member to ``t_end`` (members that stopped stay where they are)."""
-    run = jax.vmap(_member_advance, in_axes=(None, None, 0, 0, None))
-    return run(closed, solver, groups, state, t_end)
+def _advance_all(closed, solver, groups, state, t_end, step_limit):
+    """Advance every member towards ``t_end`` until its step count reaches ``step_limit`` (one
+    per member); members that stopped stay where they are."""
+    run = jax.vmap(_member_advance, in_axes=(None, None, 0, 0, None, 0))
+    return run(closed, solver, groups, state, t_end, step_limit)
+
+
+def _rounds(base: ClosedLoop, solver, groups, state, t1: float, progress):
+    """Advance all members to ``t1`` in rounds of steps (see :func:`simulate_ensemble`).
+
+    Once at most half of the batch is still running, the running members are moved into a
+    smaller batch (a power of two, topped up with finished members, which stay put): the
+    vectorised loop costs about the same for a finished member as for a running one. Each new
+    batch size compiles the loop once more."""
+    t_end = jnp.asarray(t1)
+    active = np.arange(jax.tree.leaves(state)[0].shape[0])  # members in the working batch
+    work_state, work_groups = state, groups
+    per_round = FIRST_ROUND_STEPS
+    while True:
+        running = np.asarray(unfinished(work_state, t_end))
+        if progress is not None:
+            t_now = np.asarray(work_state.t)
+            progress(float(t_now[running].min()) if running.any() else t1, t1)
+        if not running.any():
+            break
+        size = active.size
+        if size >= COMPACT_MIN and running.sum() <= size // 2:
+            state = _put(state, active, work_state)
+            keep = active[running]
+            done = np.setdiff1d(np.arange(jax.tree.leaves(state)[0].shape[0]), keep)
+            new_size = max(1 << int(np.ceil(np.log2(keep.size))), 1)
+            active = np.concatenate([keep, done[: new_size - keep.size]])
+            work_state = _take(state, active)
+            work_groups = _take(groups, active)
+        started = time.perf_counter()
+        limit = work_state.steps + per_round
+        work_state = _advance_all(base, solver, work_groups, work_state, t_end, limit)
+        jax.block_until_ready(work_state.t)
+        per_round = next_round(per_round, time.perf_counter() - started)
+    return _put(state, active, work_state)
+
+
+def _take(tree, idx: np.ndarray):
+    return jax.tree.map(lambda a: a[idx] if eqx.is_array(a) else a, tree)
+
+
+def _put(tree, idx: np.ndarray, part):
+    """``tree`` with the members ``idx`` replaced by ``part`` (members repeated in ``idx`` carry
+    identical values)."""
+    return jax.tree.map(lambda a, p: a.at[idx].set(p), tree, part)
 
 
 def _networks(network: Network | Sequence[Network], members: int | None) -> list[Network]:
@@ -83,7 +134,6 @@ def simulate_ensemble(
     ts: ArrayLike | None = None,
     solver: RosenbrockW | None = None,
     progress: Callable[[float, float], None] | None = None,
-    chunks: int = 50,
 ) -> EnsembleResult:
     """Simulate ``B`` members in one compiled, vectorised call.
 
@@ -92,9 +142,14 @@ def simulate_ensemble(
     from ``x0``) or ``B`` networks that share graph, order and design and differ in their
     agents' parameters. Every member has its own step size and its own success flag; a member
     that diverges stops while the others go on. ``progress(t, t1)`` reports the slowest member.
+
+    The members advance in rounds of a number of steps each, not of simulated time: rounds
+    that ended at common times would make every member wait for the slowest one over each
+    piece (up to twice as many iterations of the vectorised loop, measured). The progress
+    display is updated after each round.
     """
     jax.config.update("jax_enable_x64", True)
-    solver = checked_solver(solver, chunks)
+    solver = checked_solver(solver)
     x0_arr = np.asarray(x0, dtype=float)
     if members is None and isinstance(network, Network):
         if x0_arr.ndim != 3:
@@ -135,15 +190,7 @@ def simulate_ensemble(
         for y in states
     ]
     state = _stack(one)
-    for t_end in np.linspace(t0, t1, chunks + 1)[1:]:
-        if not bool(jnp.any(state.status == RUNNING)):
-            break
-        state = _advance_all(base, solver, batched_groups, state, jnp.asarray(t_end))
-        if progress is not None:
-            running = np.asarray(state.status) == RUNNING
-            t_now = np.asarray(state.t)
-            progress(float(t_now[running].min()) if running.any() else t1, t1)
-    jax.block_until_ready(state)
+    state = _rounds(base, solver, batched_groups, state, t1, progress)
     wall = time.perf_counter() - start
     results = []
     for b in range(B):

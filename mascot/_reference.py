@@ -206,6 +206,6 @@ def xi_dot(
     is_root: Float[Array, ""],
 ) -> Float[Array, " m"]:
     """Eq. (2) for one agent; all zero for a root agent (``is_root = 1``)."""
-    top = gamma * s - jnp.dot(lam, xi)
+    top = gamma * s - jnp.sum(lam * xi)
     law = jnp.concatenate([xi[1:], jnp.reshape(top, (1,))])
     return (1.0 - is_root) * law

@@ -22,6 +22,7 @@ from ._solver._rosenbrock import (
     RosenbrockW,
     advance,
     initial_state,
+    unfinished,
 )
 
 _advance = eqx.filter_jit(advance)
@@ -66,15 +67,24 @@ def output_grid(t0: float, t1: float, ts: ArrayLike | None) -> np.ndarray:
     return grid
 
 
-def checked_solver(solver: AbstractSolver | None, chunks: int) -> RosenbrockW:
-    """The solver to use (default :class:`RosenbrockW`), with ``chunks`` (how many pieces the
-    run is cut into for progress reports) validated."""
+def checked_solver(solver: AbstractSolver | None) -> RosenbrockW:
+    """The solver to use (default :class:`RosenbrockW`)."""
     solver = RosenbrockW() if solver is None else solver
     if not isinstance(solver, RosenbrockW):
         raise MascotError(f"solver must be a RosenbrockW, got {type(solver).__name__}")
-    if not (isinstance(chunks, int) and chunks >= 1):
-        raise MascotError(f"chunks must be an int >= 1, got {chunks!r}")
     return solver
+
+
+# A run advances in rounds of steps, not of simulated time (a round that ended at a fixed time
+# would cut a step short there, and in an ensemble make every member wait for the slowest one
+# over each piece). The first round takes FIRST_ROUND_STEPS steps; a round that took less than
+# ROUND_SECONDS doubles the next one, up to MAX_ROUND_STEPS. Progress is reported after each.
+FIRST_ROUND_STEPS, MAX_ROUND_STEPS, ROUND_SECONDS = 64, 1 << 16, 1.0
+
+
+def next_round(steps: int, seconds: float) -> int:
+    """The length of the round after one of ``steps`` steps that took ``seconds``."""
+    return min(2 * steps, MAX_ROUND_STEPS) if seconds < ROUND_SECONDS else steps
 
 
 def initial_values(
@@ -140,7 +150,6 @@ def simulate(
     ts: ArrayLike | None = None,
     solver: AbstractSolver | None = None,
     progress: Callable[[float, float], None] | None = None,
-    chunks: int = 50,
     throw: bool = True,
 ) -> SimulationResult:
     """Simulate the closed loop of ``network`` on ``[t0, t1]``.
@@ -155,7 +164,7 @@ def simulate(
     Peaks of ``|u|`` and ``|x|`` are taken over every accepted step, not only the output grid.
     """
     jax.config.update("jax_enable_x64", True)
-    solver = checked_solver(solver, chunks)
+    solver = checked_solver(solver)
     t0, t1 = float(t0), float(t1)
     grid = output_grid(t0, t1, ts)
     gam, xi0_used, closed, y0 = initial_values(
@@ -164,14 +173,14 @@ def simulate(
     start = time.perf_counter()
     y0j = tuple(jnp.asarray(a) for a in y0)
     state = initial_state(closed.layouts, t0, y0j, jnp.asarray(grid), solver.atol, solver.rtol)
-    bounds = np.linspace(t0, t1, chunks + 1)[1:]
-    for t_end in bounds:
-        if int(state.status) != RUNNING:
-            break
-        state = _advance(closed, solver, state, jnp.asarray(t_end))
+    t_end, per_round = jnp.asarray(t1), FIRST_ROUND_STEPS
+    while bool(unfinished(state, t_end)):
+        started = time.perf_counter()
+        state = _advance(closed, solver, state, t_end, state.steps + per_round)
+        jax.block_until_ready(state.t)
+        per_round = next_round(per_round, time.perf_counter() - started)
         if progress is not None:
             progress(float(state.t), t1)
-    jax.block_until_ready(state)
     wall = time.perf_counter() - start
     status = int(state.status)
     if status == RUNNING:

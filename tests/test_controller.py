@@ -9,6 +9,7 @@ import sympy as sp
 from helpers import mascot_control, random_state
 
 import mascot
+import mascot._design._backstepping as backstepping
 
 RTOL = 1e-9
 
@@ -153,7 +154,12 @@ M3_REG = mascot.FunctionRegressor(
     ids=["m1", "m2", "m3"],
 )
 @pytest.mark.parametrize("is_root", [False, True])
-def test_matches_sympy(m, phi, reg, is_root):
+@pytest.mark.parametrize("batched", [False, True], ids=["one_direction_at_a_time", "batched"])
+def test_matches_sympy(m, phi, reg, is_root, batched, monkeypatch):
+    # both ways of taking the derivatives of alpha_{l-1}: one direction at a time (orders up
+    # to UNROLL_MAX_ORDER) and all directions in one vmap (higher orders)
+    if batched:
+        monkeypatch.setattr(backstepping, "UNROLL_MAX_ORDER", 0)
     ctrl = oracles.sympy_controller(m, 1, phi, is_root=is_root)
     rng = np.random.default_rng(7 * m + is_root)
     for _ in range(4):

@@ -53,7 +53,29 @@ def test_every_member_is_the_single_run_of_its_initial_values(ensemble):
         member = ensemble.members[b]
         np.testing.assert_allclose(member.x, single.x, rtol=0, atol=1e-9)
         assert member.stats["accepted_steps"] == single.stats["accepted_steps"]
-        np.testing.assert_allclose(member.peak_u, single.peak_u, rtol=1e-9)
+        # the vectorised program and the single one are compiled separately, and XLA may
+        # associate their sums differently: |u| (gains in the hundreds) carries that rounding
+        np.testing.assert_allclose(member.peak_u, single.peak_u, rtol=1e-8)
+
+
+def test_members_that_finish_early_leave_the_batch(monkeypatch):
+    # 4 members, two of them near consensus from the start (few steps): once those two are
+    # done the other two go on in a batch of 2, and every member is still its single run
+    import mascot._ensemble as ens_mod
+
+    moved = []
+    take = ens_mod._take
+    monkeypatch.setattr(ens_mod, "COMPACT_MIN", 4)
+    monkeypatch.setattr(ens_mod, "FIRST_ROUND_STEPS", 4)
+    monkeypatch.setattr(ens_mod, "_take", lambda tree, idx: moved.append(idx) or take(tree, idx))
+    x0 = np.concatenate([X0[:2] * 1e-3, X0[:2] * 2.0])
+    ens = mascot.simulate_ensemble(network(), 6.0, x0, ts=TS, solver=SOLVER)
+    assert moved and {len(idx) for idx in moved} == {2}
+    assert sorted(moved[0].tolist()) == [2, 3]
+    for b in range(4):
+        single = mascot.simulate(network(), 6.0, x0[b], ts=TS, solver=SOLVER)
+        np.testing.assert_allclose(ens.members[b].x, single.x, rtol=0, atol=1e-9)
+        assert ens.members[b].stats["steps"] == single.stats["steps"]
 
 
 def test_members_differing_in_parameters():

@@ -1,0 +1,68 @@
+"""A run advances in rounds of steps (for progress reports): cutting it there changes nothing,
+and a round stops exactly at its step limit."""
+
+import jax.numpy as jnp
+import numpy as np
+
+import mascot
+import mascot._simulate as sim
+from mascot._solver._rosenbrock import initial_state
+
+SOLVER = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
+X0 = np.array([[0.5], [-0.5], [1.0]])
+TS = np.linspace(0.0, 4.0, 21)
+
+
+def network():
+    reg = mascot.FunctionRegressor([lambda x: jnp.sin(x[:1])], dim=1)
+    agents = [mascot.Agent(reg, gains=[(-1.0) ** i], theta=[0.4 * i]) for i in range(1, 4)]
+    return mascot.Network(
+        mascot.ring(3),
+        agents,
+        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
+        mascot.ReferenceGenerator([1.0]),
+    )
+
+
+def one_piece():
+    """The run as one call of the compiled loop, without a step limit."""
+    net = network()
+    _, _, closed, y0 = sim.initial_values(net, X0)
+    state = initial_state(
+        closed.layouts, 0.0, tuple(jnp.asarray(a) for a in y0), jnp.asarray(TS), 1e-10, 1e-7
+    )
+    return sim._advance(closed, SOLVER, state, jnp.asarray(4.0))
+
+
+def test_rounds_of_steps_give_the_run_in_one_piece(monkeypatch):
+    monkeypatch.setattr(sim, "FIRST_ROUND_STEPS", 7)
+    monkeypatch.setattr(sim, "next_round", lambda steps, seconds: 7)
+    seen = []
+    r = mascot.simulate(
+        network(), 4.0, X0, ts=TS, solver=SOLVER, progress=lambda t, t1: seen.append(t)
+    )
+    whole = one_piece()
+    assert r.stats["steps"] == int(whole.steps)
+    # about one report per 7 steps, in increasing time, the last one at t1
+    assert len(seen) == -(-int(whole.steps) // 7)
+    assert np.all(np.diff(seen) >= 0) and seen[-1] == 4.0
+    np.testing.assert_allclose(r.x, np.asarray(whole.saved[0])[:, :, :1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.peak_u, np.asarray(whole.peak_u[0]), rtol=1e-12)
+
+
+def test_a_round_stops_at_its_step_limit():
+    net = network()
+    _, _, closed, y0 = sim.initial_values(net, X0)
+    state = initial_state(
+        closed.layouts, 0.0, tuple(jnp.asarray(a) for a in y0), jnp.asarray(TS), 1e-10, 1e-7
+    )
+    part = sim._advance(closed, SOLVER, state, jnp.asarray(4.0), jnp.asarray(5))
+    assert int(part.steps) == 5 and 0.0 < float(part.t) < 4.0
+    more = sim._advance(closed, SOLVER, part, jnp.asarray(4.0), part.steps + 5)
+    assert int(more.steps) == 10 and float(more.t) > float(part.t)
+
+
+def test_round_lengths_double_while_rounds_are_short():
+    assert sim.next_round(64, 0.01) == 128
+    assert sim.next_round(64, 2 * sim.ROUND_SECONDS) == 64
+    assert sim.next_round(sim.MAX_ROUND_STEPS, 0.0) == sim.MAX_ROUND_STEPS
