@@ -387,7 +387,8 @@ def _evaluate(
     expr = compile_expression(
         text, variables=(), parameters=names, constants=constants, where=where
     )
-    values = jax.vmap(lambda p: expr(None, p))(jnp.asarray(P, dtype=jnp.float64))
+    # one compiled program per expression (evaluated op by op, each operation compiles alone)
+    values = jax.jit(jax.vmap(lambda p: expr(None, p)))(jnp.asarray(P, dtype=jnp.float64))
     return np.asarray(values, dtype=np.float64)
 
 
