@@ -46,7 +46,8 @@ def _rounds(base: ClosedLoop, solver, groups, state, t1: float, progress):
     vectorised loop costs about the same for a finished member as for a running one. Each new
     batch size compiles the loop once more."""
     t_end = jnp.asarray(t1)
-    active = np.arange(jax.tree.leaves(state)[0].shape[0])  # members in the working batch
+    everyone = np.arange(jax.tree.leaves(state)[0].shape[0])
+    active = everyone  # the members in the working batch
     work_state, work_groups = state, groups
     per_round = FIRST_ROUND_STEPS
     while True:
@@ -60,7 +61,7 @@ def _rounds(base: ClosedLoop, solver, groups, state, t1: float, progress):
         if size >= COMPACT_MIN and running.sum() <= size // 2:
             state = _put(state, active, work_state)
             keep = active[running]
-            done = np.setdiff1d(np.arange(jax.tree.leaves(state)[0].shape[0]), keep)
+            done = np.setdiff1d(everyone, keep)
             new_size = max(1 << int(np.ceil(np.log2(keep.size))), 1)
             active = np.concatenate([keep, done[: new_size - keep.size]])
             work_state = _take(state, active)

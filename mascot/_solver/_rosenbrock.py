@@ -156,8 +156,8 @@ def _flat_worst(tree) -> Array:
 def initial_state(layouts, t0, y0, ts, atol: float, rtol: float) -> LoopState:
     """The loop state at ``(t0, y0)``; the first iteration evaluates the vector field.
 
-    Every leaf is strongly typed, so that the state a chunk returns has the same types as the
-    initial one and one compilation serves the whole run."""
+    Every leaf is strongly typed, so that the state a round of steps returns has the same
+    types as the initial one and one compilation serves the whole run."""
     dtype = ts.dtype
     zeros = tuple(jnp.zeros_like(a) for a in y0)
     jac = tuple(jnp.zeros(a.shape + a.shape[-1:], a.dtype) for a in y0)
