@@ -366,7 +366,7 @@ def mascot_finish(sc, result, cold_s: float, import_s: float, job: dict) -> None
         message=result.message,
         error=max_error(x1, ref) if result.complete else None,
         stats=dict(result.stats),
-        solver={"rtol": sc.solver.rtol, "atol": sc.solver.atol},
+        solver={"rtol": sc.solver.rtol, "atol": sc.solver.atol, "label": sc.solver.label},
     )
     st.write()
     walls = []

@@ -272,7 +272,7 @@ def mascot_runs(
     out = {
         "status": "done" if first["complete"] else "incomplete",
         "message": first["message"],
-        "settings": "RosenbrockW rtol {rtol:g} atol {atol:g}".format(**first["solver"]),
+        "settings": "{label} rtol {rtol:g} atol {atol:g}".format(**first["solver"]),
         "rtol": first["solver"]["rtol"],
         "atol": first["solver"]["atol"],
         "error": first["error"],

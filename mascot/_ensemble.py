@@ -18,7 +18,14 @@ from ._errors import MascotError
 from ._network import ClosedLoop, Network, _stack
 from ._result import SimulationResult
 from ._simulate import FIRST_ROUND_STEPS, checked_solver, initial_values, next_round, output_grid
-from ._solver._rosenbrock import DONE, RUNNING, RosenbrockW, advance, initial_state, unfinished
+from ._solver._rosenbrock import (
+    DONE,
+    RUNNING,
+    AbstractSolver,
+    advance,
+    initial_state,
+    unfinished,
+)
 
 # Batches of fewer members are not made smaller when members finish.
 COMPACT_MIN = 32
@@ -133,7 +140,7 @@ def simulate_ensemble(
     xi0: ArrayLike | None = None,
     t0: float = 0.0,
     ts: ArrayLike | None = None,
-    solver: RosenbrockW | None = None,
+    solver: AbstractSolver | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> EnsembleResult:
     """Simulate ``B`` members in one compiled, vectorised call.
@@ -148,9 +155,14 @@ def simulate_ensemble(
     that ended at common times would make every member wait for the slowest one over each
     piece (up to twice as many iterations of the vectorised loop, measured). The progress
     display is updated after each round.
+
+    ``solver`` (default :class:`RosenbrockW`): an :class:`AutoSwitch` is replaced by its
+    ``stiff`` solver, since under ``vmap`` both branches of the switch would be computed at
+    every step.
     """
     jax.config.update("jax_enable_x64", True)
-    solver = checked_solver(solver)
+    # under vmap both branches of a switching solver would run at every step
+    solver = checked_solver(solver).implicit
     x0_arr = np.asarray(x0, dtype=float)
     if members is None and isinstance(network, Network):
         if x0_arr.ndim != 3:
@@ -186,10 +198,7 @@ def simulate_ensemble(
     base = closed_by_net[id(nets[0])]
     batched_groups = _stack(groups)
     start = time.perf_counter()
-    one = [
-        initial_state(base.layouts, t0, y, jnp.asarray(grid), solver.atol, solver.rtol)
-        for y in states
-    ]
+    one = [initial_state(base.layouts, t0, y, jnp.asarray(grid)) for y in states]
     state = _stack(one)
     state = _rounds(base, solver, batched_groups, state, t1, progress)
     wall = time.perf_counter() - start

@@ -57,7 +57,9 @@ class SimulationResult:
             "rhs_evaluations": int(state.rhs_evals),
             "jacobian_evaluations": int(state.jac_evals),
             "wall_time_s": float(wall_time),
-            "solver": type(solver).__name__ + "/" + solver.tableau.name,
+            "explicit_steps": int(state.explicit_steps),
+            "switches": int(state.switches),
+            "solver": solver.label,
             "rtol": solver.rtol,
             "atol": solver.atol,
         }

@@ -19,11 +19,11 @@ from ._solver._rosenbrock import (
     RUNNING,
     STATUS_TEXT,
     AbstractSolver,
-    RosenbrockW,
     advance,
     initial_state,
     unfinished,
 )
+from ._solver._switch import AutoSwitch
 
 _advance = eqx.filter_jit(advance)
 
@@ -67,11 +67,13 @@ def output_grid(t0: float, t1: float, ts: ArrayLike | None) -> np.ndarray:
     return grid
 
 
-def checked_solver(solver: AbstractSolver | None) -> RosenbrockW:
-    """The solver to use (default :class:`RosenbrockW`)."""
-    solver = RosenbrockW() if solver is None else solver
-    if not isinstance(solver, RosenbrockW):
-        raise MascotError(f"solver must be a RosenbrockW, got {type(solver).__name__}")
+def checked_solver(solver: AbstractSolver | None) -> AbstractSolver:
+    """The solver to use (default :class:`AutoSwitch`)."""
+    solver = AutoSwitch() if solver is None else solver
+    if not isinstance(solver, AbstractSolver):
+        raise MascotError(
+            f"solver must be an AutoSwitch or a RosenbrockW, got {type(solver).__name__}"
+        )
     return solver
 
 
@@ -156,7 +158,7 @@ def simulate(
 
     **Arguments:** ``x0`` (``(n, m)``) initial plant states; ``xi0``, ``k0``, ``zeta0``,
     ``theta_hat0`` controller initial states (see :func:`initial_values`); ``ts`` the output times
-    (default: 20 per second); ``solver`` (default :class:`RosenbrockW`); ``progress(t, t1)`` is
+    (default: 20 per second); ``solver`` (default :class:`AutoSwitch`); ``progress(t, t1)`` is
     called as the run advances; ``throw`` raises :class:`DivergenceError` (carrying the partial
     result as ``.result``) when the run fails, else the result says so in ``complete`` and
     ``message``.
@@ -172,7 +174,9 @@ def simulate(
     )
     start = time.perf_counter()
     y0j = tuple(jnp.asarray(a) for a in y0)
-    state = initial_state(closed.layouts, t0, y0j, jnp.asarray(grid), solver.atol, solver.rtol)
+    state = initial_state(
+        closed.layouts, t0, y0j, jnp.asarray(grid), stiff=solver.implicit is solver
+    )
     t_end, per_round = jnp.asarray(t1), FIRST_ROUND_STEPS
     while bool(unfinished(state, t_end)):
         started = time.perf_counter()

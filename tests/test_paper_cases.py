@@ -64,13 +64,15 @@ def test_default_tolerances_agree_with_100x_tighter():
     # covers it.
     sc = mascot.paper_scenario("example2", t1=10.0)
     solver = sc.solver
+    assert isinstance(solver, mascot.AutoSwitch)  # the default: explicit transient, then implicit
     tight = mascot.RosenbrockW(
         rtol=solver.rtol / 100,
         atol=solver.atol / 100,
         max_steps=4 * solver.max_steps,
-        tableau=solver.tableau,
+        tableau=solver.implicit.tableau,
     )
     a = sc.simulate()
     b = mascot.simulate(sc.network, sc.t1, sc.x0, xi0=sc.xi0, ts=sc.ts, solver=tight)
+    assert a.stats["explicit_steps"] > 0 and a.stats["switches"] >= 1
     err = np.max(np.abs(a.x - b.x))
     assert err < 1e-5, err

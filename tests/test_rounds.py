@@ -3,12 +3,16 @@ and a round stops exactly at its step limit."""
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import mascot
 import mascot._simulate as sim
 from mascot._solver._rosenbrock import initial_state
 
-SOLVER = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
+ROSENBROCK = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
+SOLVERS = pytest.mark.parametrize(
+    "solver", [ROSENBROCK, mascot.AutoSwitch(stiff=ROSENBROCK)], ids=["rosenbrock", "auto"]
+)
 X0 = np.array([[0.5], [-0.5], [1.0]])
 TS = np.linspace(0.0, 4.0, 21)
 
@@ -24,41 +28,50 @@ def network():
     )
 
 
-def one_piece():
-    """The run as one call of the compiled loop, without a step limit."""
+def start(solver):
     net = network()
     _, _, closed, y0 = sim.initial_values(net, X0)
     state = initial_state(
-        closed.layouts, 0.0, tuple(jnp.asarray(a) for a in y0), jnp.asarray(TS), 1e-10, 1e-7
+        closed.layouts,
+        0.0,
+        tuple(jnp.asarray(a) for a in y0),
+        jnp.asarray(TS),
+        stiff=solver.implicit is solver,
     )
-    return sim._advance(closed, SOLVER, state, jnp.asarray(4.0))
+    return closed, state
 
 
-def test_rounds_of_steps_give_the_run_in_one_piece(monkeypatch):
+def one_piece(solver):
+    """The run as one call of the compiled loop, without a step limit."""
+    closed, state = start(solver)
+    return sim._advance(closed, solver, state, jnp.asarray(4.0))
+
+
+@SOLVERS
+def test_rounds_of_steps_give_the_run_in_one_piece(monkeypatch, solver):
     monkeypatch.setattr(sim, "FIRST_ROUND_STEPS", 7)
     monkeypatch.setattr(sim, "next_round", lambda steps, seconds: 7)
     seen = []
     r = mascot.simulate(
-        network(), 4.0, X0, ts=TS, solver=SOLVER, progress=lambda t, t1: seen.append(t)
+        network(), 4.0, X0, ts=TS, solver=solver, progress=lambda t, t1: seen.append(t)
     )
-    whole = one_piece()
+    whole = one_piece(solver)
     assert r.stats["steps"] == int(whole.steps)
-    # about one report per 7 steps, in increasing time, the last one at t1
-    assert len(seen) == -(-int(whole.steps) // 7)
+    # one report per round of 7 steps, in increasing time, the last one at t1; the run ends
+    # with the recording of its last point, which takes a round of its own when the last step
+    # completes a round
+    assert len(seen) == int(whole.steps) // 7 + 1
     assert np.all(np.diff(seen) >= 0) and seen[-1] == 4.0
     np.testing.assert_allclose(r.x, np.asarray(whole.saved[0])[:, :, :1], rtol=0, atol=1e-12)
     np.testing.assert_allclose(r.peak_u, np.asarray(whole.peak_u[0]), rtol=1e-12)
 
 
-def test_a_round_stops_at_its_step_limit():
-    net = network()
-    _, _, closed, y0 = sim.initial_values(net, X0)
-    state = initial_state(
-        closed.layouts, 0.0, tuple(jnp.asarray(a) for a in y0), jnp.asarray(TS), 1e-10, 1e-7
-    )
-    part = sim._advance(closed, SOLVER, state, jnp.asarray(4.0), jnp.asarray(5))
+@SOLVERS
+def test_a_round_stops_at_its_step_limit(solver):
+    closed, state = start(solver)
+    part = sim._advance(closed, solver, state, jnp.asarray(4.0), jnp.asarray(5))
     assert int(part.steps) == 5 and 0.0 < float(part.t) < 4.0
-    more = sim._advance(closed, SOLVER, part, jnp.asarray(4.0), part.steps + 5)
+    more = sim._advance(closed, solver, part, jnp.asarray(4.0), part.steps + 5)
     assert int(more.steps) == 10 and float(more.t) > float(part.t)
 
 

@@ -100,8 +100,8 @@ def check_document(data: Mapping[str, Any], *, source: str = "<scenario>") -> Ch
     row("ODE states", f"{states}" + (f" ({states // r.n} per agent)" if len(dims) == 1 else ""))
     row(
         "simulation",
-        f"t1 = {_num(r.t1)} s, {r.ts.size} output times, RosenbrockW rtol = {r.solver.rtol:g}, "
-        f"atol = {r.solver.atol:g}, max_steps = {r.solver.max_steps}",
+        f"t1 = {_num(r.t1)} s, {r.ts.size} output times, {r.solver.label}, "
+        f"rtol = {r.solver.rtol:g}, atol = {r.solver.atol:g}, max_steps = {r.solver.max_steps}",
     )
     lines.append("assumptions")
     by_label: dict[str, list[Finding]] = {}

@@ -12,7 +12,7 @@ import numpy as np
 from .._network import Network
 from .._result import SimulationResult
 from .._simulate import simulate
-from .._solver._rosenbrock import RosenbrockW
+from .._solver._rosenbrock import AbstractSolver
 
 
 class Scenario(eqx.Module):
@@ -26,7 +26,7 @@ class Scenario(eqx.Module):
     x0: np.ndarray
     xi0: np.ndarray | None
     ts: np.ndarray
-    solver: RosenbrockW
+    solver: AbstractSolver
     seed: int | None = eqx.field(static=True)
     draws: dict[str, Any] = eqx.field(static=True)
     spec: dict[str, Any] = eqx.field(static=True)

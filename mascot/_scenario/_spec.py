@@ -38,7 +38,8 @@ from .._network import Network
 from .._nussbaum import NUSSBAUM_KINDS
 from .._reference import ReferenceGenerator, check_lambda, lambda_roots
 from .._simulate import output_grid
-from .._solver._rosenbrock import RosenbrockW
+from .._solver._rosenbrock import AbstractSolver, RosenbrockW
+from .._solver._switch import AutoSwitch
 from ._expr import compile_expression
 from ._models import (
     MODEL_KEYS,
@@ -246,7 +247,7 @@ class ResolvedScenario:
     x0: np.ndarray
     xi0: np.ndarray
     ts: np.ndarray
-    solver: RosenbrockW
+    solver: AbstractSolver
     spec: dict[str, Any]
     draws: dict[str, Any]
     failures: list[Finding]
@@ -409,11 +410,12 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     spec["name"] = name
     spec["output"] = out_spec
     spec["solver"] = {
+        "method": "rosenbrock" if solver.implicit is solver else "auto",
         "rtol": solver.rtol,
         "atol": solver.atol,
         "max_steps": solver.max_steps,
-        "jacobian": solver.jacobian,
-        "coupling": solver.coupling,
+        "jacobian": solver.implicit.jacobian,
+        "coupling": solver.implicit.coupling,
     }
     return ResolvedScenario(
         source=source,
@@ -1080,13 +1082,17 @@ def _polynomial(lam) -> str:
 # -- output and solver -----------------------------------------------------------------------
 
 
-def _solver(ctx, data) -> RosenbrockW:
+def _solver(ctx, data) -> AbstractSolver:
     s = _table(ctx, data, "solver", "")
     choices = {
         "jacobian": ("autodiff", "finite_difference"),
         "coupling": ("auto", "exact", "krylov", "none"),
     }
-    _unknown(ctx, s, ("rtol", "atol", "max_steps", *choices), "solver")
+    methods = ("auto", "rosenbrock")
+    _unknown(ctx, s, ("method", "rtol", "atol", "max_steps", *choices), "solver")
+    method = s.get("method", "auto")
+    if method not in methods:
+        ctx.fail("solver.method", f"is {_show(method)}; one of {', '.join(methods)}")
     kw: dict[str, Any] = {}
     for key in ("rtol", "atol"):
         if key in s:
@@ -1099,9 +1105,10 @@ def _solver(ctx, data) -> RosenbrockW:
                 ctx.fail(f"solver.{key}", f"is {_show(s[key])}; one of {', '.join(valid)}")
             kw[key] = s[key]
     try:
-        return RosenbrockW(**kw)
+        stiff = RosenbrockW(**kw)
     except MascotError as err:
         ctx.fail("solver", str(err))
+    return AutoSwitch(stiff=stiff) if method == "auto" else stiff
 
 
 def _output(ctx, data, t1: float, states: int, n: int, m: int) -> tuple[np.ndarray, dict]:

@@ -9,6 +9,7 @@ outputs held fixed) and never forms the ``(nW) x (nW)`` matrix: each step factor
 
 from __future__ import annotations
 
+import abc
 import math
 
 import equinox as eqx
@@ -17,6 +18,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .._errors import MascotError
+from . import _explicit
 from ._linalg import UNROLL_MAX, batched_inverse, batched_matvec
 from ._tableau import RODAS5P, RosenbrockTableau
 
@@ -34,17 +36,47 @@ STATUS_TEXT = {
 class AbstractSolver(eqx.Module):
     """A time-stepping method for the closed loop."""
 
-    rtol: eqx.AbstractVar[float]
-    atol: eqx.AbstractVar[float]
-    max_steps: eqx.AbstractVar[int]
+    @property
+    @abc.abstractmethod
+    def rtol(self) -> float:
+        """Relative tolerance of the error norm."""
+
+    @property
+    @abc.abstractmethod
+    def atol(self) -> float:
+        """Absolute tolerance of the error norm."""
+
+    @property
+    @abc.abstractmethod
+    def max_steps(self) -> int:
+        """The run stops after this many steps."""
+
+    @property
+    @abc.abstractmethod
+    def implicit(self) -> RosenbrockW:
+        """The Rosenbrock integrator of the stiff phases (the solver itself, or the one a
+        switching solver hands over to)."""
+
+    @property
+    @abc.abstractmethod
+    def label(self) -> str:
+        """A short description for results and logs, e.g. ``"RosenbrockW/RODAS5P"``."""
 
 
-def _check_tol(name: str, value, *, positive: bool = True) -> float:
+def check_tol(name: str, value, *, positive: bool = True) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise MascotError(f"{name} must be a finite number, got {value!r}")
     if positive and not value > 0:
         raise MascotError(f"{name} must be > 0, got {value!r}")
     return float(value)
+
+
+def check_count(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise MascotError(f"{name} must be an int, got {value!r}")
+    if value < 1:
+        raise MascotError(f"{name} must be >= 1, got {value}")
+    return value
 
 
 EXACT_COUPLING_MAX_AGENTS = 100
@@ -90,12 +122,9 @@ class RosenbrockW(AbstractSolver):
     tableau: RosenbrockTableau = eqx.field(static=True, default=RODAS5P)
 
     def __check_init__(self):
-        _check_tol("rtol", self.rtol)
-        _check_tol("atol", self.atol)
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
-            raise MascotError(f"max_steps must be an int, got {self.max_steps!r}")
-        if self.max_steps < 1:
-            raise MascotError(f"max_steps must be >= 1, got {self.max_steps}")
+        check_tol("rtol", self.rtol)
+        check_tol("atol", self.atol)
+        check_count("max_steps", self.max_steps)
         if self.jacobian not in ("autodiff", "finite_difference"):
             raise MascotError(
                 f"jacobian must be 'autodiff' or 'finite_difference', got {self.jacobian!r}"
@@ -104,23 +133,34 @@ class RosenbrockW(AbstractSolver):
             raise MascotError(
                 f"coupling must be 'auto', 'exact', 'krylov' or 'none', got {self.coupling!r}"
             )
-        if isinstance(self.jacobian_every, bool) or not isinstance(self.jacobian_every, int):
-            raise MascotError(f"jacobian_every must be an int, got {self.jacobian_every!r}")
-        if self.jacobian_every < 1:
-            raise MascotError(f"jacobian_every must be >= 1, got {self.jacobian_every}")
+        check_count("jacobian_every", self.jacobian_every)
+
+    @property
+    def implicit(self) -> RosenbrockW:
+        return self
+
+    @property
+    def label(self) -> str:
+        return f"RosenbrockW/{self.tableau.name}"
 
 
 class LoopState(eqx.Module):
     """Everything the integration carries from one step to the next.
 
-    After an accepted step the vector field, its Jacobian blocks and ``df/dt`` at the new point
-    are due (``fresh = False``); the next iteration computes them once, records the peaks and
-    fills the output times of the step just taken (cubic Hermite on ``[t_prev, t]``)."""
+    After an accepted step the new point is due (``fresh = False``): the next iteration
+    evaluates the vector field, its Jacobian blocks and ``df/dt`` there (unless an explicit step
+    brought the field and the controls along, ``f_known``), records the peaks and fills the
+    output times of the step just taken (cubic Hermite on ``[t_prev, t]``)."""
 
     t: Float[Array, ""]
     y: tuple[Array, ...]
     h: Float[Array, ""]
-    fresh: Array  # bool: f belongs to (t, y)
+    fresh: Array  # bool: (t, y) has been evaluated and recorded
+    f_known: Array  # bool: f and u at (t, y) came with the explicit step that reached it
+    stiff: Array  # bool: the Rosenbrock method takes the next step (else Dormand-Prince)
+    stiff_count: Int[Array, ""]  # towards a switch: see AutoSwitch
+    calm_count: Int[Array, ""]  # explicit phase: accepted steps in a row below the threshold
+    u: tuple[Array, ...]  # the controls at (t, y)
     jac_age: Int[Array, ""]  # accepted steps since jac and f_t were evaluated
     f: tuple[Array, ...]
     jac: tuple[Array, ...]
@@ -133,6 +173,8 @@ class LoopState(eqx.Module):
     rejected: Int[Array, ""]
     rhs_evals: Int[Array, ""]
     jac_evals: Int[Array, ""]
+    explicit_steps: Int[Array, ""]
+    switches: Int[Array, ""]
     status: Int[Array, ""]
     worst: Int[Array, ""]  # flat index of the worst component at the last failure
     ts: Float[Array, " T"]
@@ -153,8 +195,9 @@ def _flat_worst(tree) -> Array:
     return jnp.argmax(flat)
 
 
-def initial_state(layouts, t0, y0, ts, atol: float, rtol: float) -> LoopState:
+def initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
     """The loop state at ``(t0, y0)``; the first iteration evaluates the vector field.
+    ``stiff=False`` starts with the explicit method (:class:`AutoSwitch`).
 
     Every leaf is strongly typed, so that the state a round of steps returns has the same
     types as the initial one and one compilation serves the whole run."""
@@ -169,6 +212,11 @@ def initial_state(layouts, t0, y0, ts, atol: float, rtol: float) -> LoopState:
             y=y0,
             h=jnp.asarray(-1.0, dtype),  # chosen once f(t0, y0) is known
             fresh=jnp.asarray(False),
+            f_known=jnp.asarray(False),
+            stiff=jnp.asarray(bool(stiff)),
+            stiff_count=jnp.asarray(0),
+            calm_count=jnp.asarray(0),
+            u=tuple(jnp.zeros(a.shape[:-1], dtype) for a in y0),
             jac_age=jnp.asarray(10**9),
             f=zeros,
             jac=jac,
@@ -181,6 +229,8 @@ def initial_state(layouts, t0, y0, ts, atol: float, rtol: float) -> LoopState:
             rejected=jnp.asarray(0),
             rhs_evals=jnp.asarray(0),
             jac_evals=jnp.asarray(0),
+            explicit_steps=jnp.asarray(0),
+            switches=jnp.asarray(0),
             status=jnp.asarray(RUNNING),
             worst=jnp.asarray(-1),
             ts=ts,
@@ -221,7 +271,7 @@ def unfinished(st: LoopState, t_end) -> Array:
     return (st.status == RUNNING) & ((st.t < t_end) | ~st.fresh)
 
 
-def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=None) -> LoopState:
+def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit=None) -> LoopState:
     """Integrate from ``state.t`` to ``t_end`` (or until a failure), filling the output buffer;
     with ``step_limit``, stop as well once ``state.steps`` reaches it (the next call goes on).
 
@@ -229,7 +279,10 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
     ``linearise(t, y, method) -> (f, u, jac, f_t, f_s)``, ``layouts``, ``scatter``, ``index``,
     ``neighbour_sum`` and ``adjacency``;
     ``y`` is a tuple of ``(n_g, W_g)`` arrays and ``jac`` the matching ``(n_g, W_g, W_g)`` blocks.
+    ``solver`` is a :class:`RosenbrockW` or an :class:`AutoSwitch` around one.
     """
+    switching = solver.implicit is not solver
+    sw, solver = solver, solver.implicit
     tab = solver.tableau
     s = tab.stages
     exact = solver.coupling == "exact" or (
@@ -253,20 +306,21 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
     def refresh(st: LoopState) -> LoopState:
         """Vector field, Jacobian blocks and peaks at a new point; fill the output times."""
         due = ~st.fresh
-        due_jac = due & (st.jac_age >= solver.jacobian_every)
-        no_u = tuple(jnp.zeros(a.shape[:-1], a.dtype) for a in st.y)
+        due_jac = due & ~st.f_known & (st.jac_age >= solver.jacobian_every)
 
         def field_only():
             f, u = problem.rhs_and_control(st.t, st.y)
             return f, u, st.jac, st.f_t, st.f_s
 
         def kept():
-            return st.f, no_u, st.jac, st.f_t, st.f_s
+            return st.f, st.u, st.jac, st.f_t, st.f_s
 
         # with fresh blocks at every step (the default) the field alone is never due: one
-        # branch less to compile
+        # branch less to compile (an explicit step brings the field along)
         otherwise = (
-            kept if solver.jacobian_every == 1 else lambda: jax.lax.cond(due, field_only, kept)
+            kept
+            if solver.jacobian_every == 1
+            else lambda: jax.lax.cond(due & ~st.f_known, field_only, kept)
         )
         f, u, jac, f_t, f_s = jax.lax.cond(
             due_jac, lambda: problem.linearise(st.t, st.y, solver.jacobian), otherwise
@@ -302,6 +356,8 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
         return eqx.tree_at(
             lambda q: (
                 q.fresh,
+                q.f_known,
+                q.u,
                 q.f,
                 q.jac,
                 q.f_t,
@@ -320,6 +376,8 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
             st,
             (
                 jnp.asarray(True),
+                jnp.asarray(False),
+                u,
                 f,
                 jac,
                 f_t,
@@ -331,7 +389,7 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
                 upto,
                 peak_u,
                 peak_x,
-                st.rhs_evals + due,
+                st.rhs_evals + (due & ~st.f_known),
                 st.jac_evals + due_jac,
                 jnp.where(due_jac, 1, st.jac_age + due),
             ),
@@ -414,18 +472,16 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
         err = tuple(jnp.tensordot(me_vec, u, axes=1) for u in us)
         return y_new, err
 
-    def step(st: LoopState) -> LoopState:
-        remaining = t_end - st.t
-        last = st.h >= remaining * (1 - 1e-12)
-        h = jnp.where(last, remaining, st.h)
-        y_new, err = attempt(st, h)
-        enorm = error_norm(err, st.y, y_new)
+    def control(st: LoopState, h, last, err, y_new, embedded_order: int, weight: float = 1.0):
+        """Acceptance, the next step size, status and worst component of a step of size ``h``
+        (``last``: it ends at ``t_end``; ``weight`` multiplies the error norm)."""
+        enorm = weight * error_norm(err, st.y, y_new)
         ok_num = jnp.isfinite(enorm) & _finite(y_new)
         accept = ok_num & (enorm <= 1.0)
         factor = jnp.where(
             ok_num,
             jnp.clip(
-                solver.safety * jnp.maximum(enorm, 1e-10) ** (-1.0 / (tab.embedded_order + 1)),
+                solver.safety * jnp.maximum(enorm, 1e-10) ** (-1.0 / (embedded_order + 1)),
                 solver.min_factor,
                 solver.max_factor,
             ),
@@ -441,6 +497,10 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
         # (the component with the largest scaled error of the last step)
         limited = ~accept | (status == MAX_STEPS)
         worst = jnp.where(limited, _flat_worst(scaled(err, st.y, st.y)), st.worst)
+        return accept, h_next, steps, status, worst
+
+    def moved(st: LoopState, accept, h, y_new, h_next, steps, status, worst, evals) -> LoopState:
+        """The state after a step attempt (accepted or not)."""
         return eqx.tree_at(
             lambda q: (
                 q.t,
@@ -467,9 +527,94 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
                 _where(accept, st.f, st.f_prev),
                 steps,
                 st.rejected + jnp.where(accept, 0, 1),
-                st.rhs_evals + s - 1,
+                st.rhs_evals + evals,
                 status,
                 worst,
+            ),
+        )
+
+    def step_size(st: LoopState):
+        remaining = t_end - st.t
+        last = st.h >= remaining * (1 - 1e-12)
+        return jnp.where(last, remaining, st.h), last
+
+    # the explicit stages unrolled up to m = 2 (see _explicit.attempt)
+    unroll_explicit = max(lay.m for lay in problem.layouts) <= 2
+    if switching:
+        degree = problem.gather(problem.neighbour_sum(jnp.ones(problem.n, state.t.dtype)))
+
+    def implicit_step(st: LoopState) -> LoopState:
+        h, last = step_size(st)
+        y_new, err = attempt(st, h)
+        accept, h_next, steps, status, worst = control(st, h, last, err, y_new, tab.embedded_order)
+        new = moved(st, accept, h, y_new, h_next, steps, status, worst, s - 1)
+        if not switching:
+            return new
+        # Back to the explicit method once h times a bound on the spectral radius (the largest
+        # absolute row sum of the blocks and the coupling) stays small.
+        bound = jnp.max(
+            jnp.stack(
+                [
+                    jnp.max(jnp.sum(jnp.abs(j), axis=-1) + jnp.abs(fs) * d[:, None])
+                    for j, fs, d in zip(st.jac, st.f_s, degree, strict=True)
+                ]
+            )
+        )
+        calm = jnp.where(h * bound < sw.nonstiff_threshold, st.stiff_count + 1, 0)
+        count = jnp.where(accept, calm, st.stiff_count)
+        switch = accept & (count >= sw.nonstiff_after)
+        return eqx.tree_at(
+            lambda q: (q.stiff, q.stiff_count, q.calm_count, q.switches),
+            new,
+            (
+                ~switch,
+                jnp.where(switch, 0, count),
+                jnp.zeros_like(st.calm_count),
+                st.switches + switch,
+            ),
+        )
+
+    def explicit_step(st: LoopState) -> LoopState:
+        h, last = step_size(st)
+        y_new, err, f_new, u_new, h_lambda = _explicit.attempt(
+            problem, st.t, st.y, st.f, h, unroll=unroll_explicit
+        )
+        accept, h_next, steps, status, worst = control(
+            st, h, last, err, y_new, _explicit.EMBEDDED_ORDER, 1.0 / sw.explicit_tolerance
+        )
+        new = moved(st, accept, h, y_new, h_next, steps, status, worst, 6)
+        # Hairer's stiffness test on accepted steps
+        above = h_lambda > sw.stiff_threshold
+        calm = jnp.where(above, 0, st.calm_count + 1)
+        count = jnp.where(
+            above, st.stiff_count + 1, jnp.where(calm >= sw.nonstiff_reset, 0, st.stiff_count)
+        )
+        count = jnp.where(accept, count, st.stiff_count)
+        calm = jnp.where(accept, calm, st.calm_count)
+        switch = accept & (count >= sw.stiff_after)
+        return eqx.tree_at(
+            lambda q: (
+                q.f,
+                q.u,
+                q.f_known,
+                q.stiff,
+                q.stiff_count,
+                q.calm_count,
+                q.switches,
+                q.jac_age,
+                q.explicit_steps,
+            ),
+            new,
+            (
+                _where(accept, f_new, st.f),
+                _where(accept, u_new, st.u),
+                accept & ~switch,
+                switch,
+                jnp.where(switch, 0, count),
+                jnp.where(switch, 0, calm),
+                st.switches + switch,
+                jnp.where(switch, 10**9, st.jac_age),
+                st.explicit_steps + 1,
             ),
         )
 
@@ -480,6 +625,14 @@ def advance(problem, solver: RosenbrockW, state: LoopState, t_end, step_limit=No
     def body(st: LoopState):
         st = refresh(st)
         go = (st.status == RUNNING) & (st.t < t_end)
-        return _where(go, step(st), st)
+        if not switching:
+            return _where(go, implicit_step(st), st)
+        # A branch that leaves the state as it is instead of a select of every leaf (which
+        # took 10 of the 24 us of an explicit step), and the output buffer kept out of the
+        # branches.
+        core = eqx.tree_at(lambda q: q.saved, st, ())
+        branch = jnp.where(go, jnp.where(st.stiff, 0, 1), 2)
+        new = jax.lax.switch(branch, (implicit_step, explicit_step, lambda q: q), core)
+        return eqx.tree_at(lambda q: q.saved, new, st.saved)
 
     return jax.lax.while_loop(cond, body, state)
