@@ -308,12 +308,30 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
         due = ~st.fresh
         due_jac = due & ~st.f_known & (st.jac_age >= solver.jacobian_every)
 
-        def field_only():
-            f, u = problem.rhs_and_control(st.t, st.y)
-            return f, u, st.jac, st.f_t, st.f_s
+        first = st.h < 0
 
-        def kept():
-            return st.f, st.u, st.jac, st.f_t, st.f_s
+        def checked(f, u, jac, f_t, f_s):
+            """A new evaluation, its finiteness, the step size (the starting step at the first
+            point: Hairer, Norsett & Wanner I, II.4, first part) and the worst component."""
+            ok = _finite((f, jac, f_t, f_s))
+            sc = tuple(solver.atol + solver.rtol * jnp.abs(a) for a in st.y)
+            d0 = jnp.max(
+                jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(st.y, sc, strict=True)])
+            )
+            d1 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(f, sc, strict=True)]))
+            h0 = jnp.where((d0 > 1e-5) & (d1 > 1e-5), 0.01 * d0 / d1, 1e-6)
+            h0 = jnp.clip(h0, 1e-10, jnp.maximum(t_end - st.t, 1e-10))
+            worst = jnp.where(ok, st.worst, _flat_worst((f, f_t)))
+            return f, u, jac, f_t, f_s, ok, jnp.where(first, h0, st.h), worst
+
+        def linearised():
+            return checked(*problem.linearise(st.t, st.y, solver.jacobian))
+
+        def field_only():
+            return checked(*problem.rhs_and_control(st.t, st.y), st.jac, st.f_t, st.f_s)
+
+        def kept():  # the point was evaluated already (a rejected step, or an explicit one)
+            return st.f, st.u, st.jac, st.f_t, st.f_s, jnp.asarray(True), st.h, st.worst
 
         # with fresh blocks at every step (the default) the field alone is never due: one
         # branch less to compile (an explicit step brings the field along)
@@ -322,17 +340,7 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
             if solver.jacobian_every == 1
             else lambda: jax.lax.cond(due & ~st.f_known, field_only, kept)
         )
-        f, u, jac, f_t, f_s = jax.lax.cond(
-            due_jac, lambda: problem.linearise(st.t, st.y, solver.jacobian), otherwise
-        )
-        ok = _finite((f, jac, f_t, f_s))
-        first = st.h < 0
-        # Starting step (Hairer, Norsett & Wanner I, II.4, first part).
-        sc = tuple(solver.atol + solver.rtol * jnp.abs(a) for a in st.y)
-        d0 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(st.y, sc, strict=True)]))
-        d1 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(f, sc, strict=True)]))
-        h0 = jnp.where((d0 > 1e-5) & (d1 > 1e-5), 0.01 * d0 / d1, 1e-6)
-        h0 = jnp.clip(h0, 1e-10, jnp.maximum(t_end - st.t, 1e-10))
+        f, u, jac, f_t, f_s, ok, h, worst = jax.lax.cond(due_jac, linearised, otherwise)
         f_prev = _where(first, f, st.f_prev)
         span = jnp.where(first, 1.0, st.t - st.t_prev)
 
@@ -382,9 +390,9 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
                 jac,
                 f_t,
                 f_s,
-                jnp.where(first, h0, st.h),
+                h,
                 jnp.where(ok, st.status, NON_FINITE),
-                jnp.where(ok, st.worst, _flat_worst((f, f_t))),
+                worst,
                 saved,
                 upto,
                 peak_u,
