@@ -2,6 +2,7 @@
 conditions, runs that switch (forced back and forth, or by the stiffness test) against tight
 Rosenbrock runs, validation, and the ensemble's use of the implicit method alone."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -155,3 +156,18 @@ def test_ensemble_integrates_with_the_stiff_solver_alone():
         assert ra.stats["explicit_steps"] == 0
         assert ra.stats["steps"] == rb.stats["steps"]
         np.testing.assert_array_equal(ra.x, rb.x)
+
+
+def test_rolled_and_unrolled_stages_agree():
+    # from m = 3 on the stages run in a rolled loop; both forms are the same step
+    sc = mascot.scenario_from_dict(mascot._cases.third_order_spec(t1=1.0))
+    _, _, closed, y0 = mascot._simulate.initial_values(sc.network, sc.x0, xi0=sc.xi0)
+    y = tuple(jnp.asarray(a) for a in y0)
+    f = closed.rhs(0.1, y)
+    rolled = _explicit.attempt(closed, 0.1, y, f, 1e-3, unroll=False)
+    unrolled = _explicit.attempt(closed, 0.1, y, f, 1e-3, unroll=True)
+    for a, b in zip(jax.tree.leaves(rolled[:4]), jax.tree.leaves(unrolled[:4]), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-14)
+    # h |lambda| comes from differences of nearly equal stages: rounding shows at 1e-9
+    np.testing.assert_allclose(float(rolled[4]), float(unrolled[4]), rtol=1e-6)
+    assert float(rolled[4]) > 0

@@ -19,6 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._linalg import combine
+
 NAME = "DOPRI5"
 ORDER, EMBEDDED_ORDER = 5, 4
 
@@ -55,11 +57,6 @@ def butcher() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 _a, _b, _bhat, _c = butcher()
 
 
-def _combine(weights, ks):
-    """``sum_j weights[j] ks[j]`` over the stage axis (a multiply-reduce XLA fuses)."""
-    return jnp.sum(weights.reshape((-1,) + (1,) * (ks.ndim - 1)) * ks, axis=0)
-
-
 def _axpy(y, h, weights, ks):
     """``y + h sum_j weights[j] ks[j]`` per group, zero weights skipped (the coefficients are
     constants of the compiled program)."""
@@ -90,7 +87,7 @@ def _rolled(problem, t, y, f, h):
 
     def stage(i, carry):
         ks, _ = carry
-        yi = tuple(g + h * _combine(a[i], k) for g, k in zip(y, ks, strict=True))
+        yi = tuple(g + h * combine(a[i], k) for g, k in zip(y, ks, strict=True))
         fi, ui = problem.rhs_and_control(t + c[i] * h, yi)
         return tuple(k.at[i].set(v) for k, v in zip(ks, fi, strict=True)), ui
 
@@ -99,9 +96,9 @@ def _rolled(problem, t, y, f, h):
     )
     u0 = tuple(jnp.zeros(g.shape[:-1], g.dtype) for g in y)
     ks, u_new = jax.lax.fori_loop(1, 7, stage, (ks0, u0))
-    y_new = tuple(g + h * _combine(a[6], k) for g, k in zip(y, ks, strict=True))
-    y6 = tuple(g + h * _combine(a[5], k) for g, k in zip(y, ks, strict=True))
-    err = tuple(h * _combine(jnp.asarray(_b - _bhat), k) for k in ks)
+    y_new = tuple(g + h * combine(a[6], k) for g, k in zip(y, ks, strict=True))
+    y6 = tuple(g + h * combine(a[5], k) for g, k in zip(y, ks, strict=True))
+    err = tuple(h * combine(jnp.asarray(_b - _bhat), k) for k in ks)
     f_new = tuple(k[6] for k in ks)
     return y_new, err, f_new, u_new, _h_lambda(h, f_new, tuple(k[5] for k in ks), y_new, y6)
 

@@ -39,3 +39,9 @@ def batched_inverse(M: Float[Array, "b w w"]) -> Float[Array, "b w w"]:
 
 def batched_matvec(Minv: Float[Array, "b w w"], r: Float[Array, "b w"]) -> Float[Array, "b w"]:
     return jnp.einsum("bij,bj->bi", Minv, r)
+
+
+def combine(weights: Float[Array, " s"], us: Float[Array, "s ..."]) -> Array:
+    """``sum_j weights[j] us[j]`` over the stage axis, as a multiply-reduce that XLA fuses
+    with its neighbours (a dot is a call of its own; 1-2 % faster, measured)."""
+    return jnp.sum(weights.reshape((-1,) + (1,) * (us.ndim - 1)) * us, axis=0)

@@ -5,6 +5,9 @@ The closed loop is stiff (ALGORITHM.md section 7): its robust terms have slope
 approximation of the Jacobian, so it can use the per-agent blocks ``df_i/dw_i`` (neighbour
 outputs held fixed) and never forms the ``(nW) x (nW)`` matrix: each step factorises ``n`` small
 ``W x W`` blocks.
+
+``advance`` is the compiled integration loop of both solvers: :class:`RosenbrockW` alone, or
+:class:`AutoSwitch`, which takes Dormand-Prince steps (``_explicit``) while the loop is not stiff.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from jaxtyping import Array, Float, Int
 
 from .._errors import MascotError
 from . import _explicit
-from ._linalg import UNROLL_MAX, batched_inverse, batched_matvec
+from ._linalg import UNROLL_MAX, batched_inverse, batched_matvec, combine
 from ._tableau import RODAS5P, RosenbrockTableau
 
 # Status codes of a run.
@@ -255,12 +258,6 @@ def _hermite(theta, h, y0, f0, y1, f1):
     )
 
 
-def _combine(weights, us):
-    """``sum_j weights[j] us[j]`` over the stage axis, as a multiply-reduce that XLA fuses
-    with its neighbours (a dot is a call of its own; 1-2 % faster, measured)."""
-    return jnp.sum(weights.reshape((-1,) + (1,) * (us.ndim - 1)) * us, axis=0)
-
-
 def _where(pred, a, b):
     return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
 
@@ -457,7 +454,7 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
 
         def stage_rhs(i, us, fi):
             return tuple(
-                fa + _combine(c_mat[i], u) / h + (h * d_vec[i]) * ft
+                fa + combine(c_mat[i], u) / h + (h * d_vec[i]) * ft
                 for fa, u, ft in zip(fi, us, st.f_t, strict=True)
             )
 
@@ -469,7 +466,7 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
         us0 = tuple(b.at[0].set(v) for b, v in zip(zeros, u0, strict=True))
 
         def stage(i, us):
-            yi = tuple(a + _combine(a_mat[i], u) for a, u in zip(st.y, us, strict=True))
+            yi = tuple(a + combine(a_mat[i], u) for a, u in zip(st.y, us, strict=True))
             fi = problem.rhs(st.t + c_vec[i] * h, yi)
             ui = solve(stage_rhs(i, us, fi))
             return tuple(b.at[i].set(v) for b, v in zip(us, ui, strict=True))
