@@ -9,6 +9,19 @@ import mascot
 from mascot._design._backstepping import AgentConstants
 
 
+def sine_ring_network() -> mascot.Network:
+    """Three first-order agents ``x' = g_i u + theta_i sin(x)`` with gains of both signs on a
+    ring: a small closed loop that runs in a few hundred steps."""
+    reg = mascot.FunctionRegressor([lambda x: jnp.sin(x[:1])], dim=1)
+    agents = [mascot.Agent(reg, gains=[(-1.0) ** i], theta=[0.4 * i]) for i in range(1, 4)]
+    return mascot.Network(
+        mascot.ring(3),
+        agents,
+        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
+        mascot.ReferenceGenerator([1.0]),
+    )
+
+
 def pack_state(layout: mascot.StateLayout, x, xi, k, zeta, theta_hat) -> jnp.ndarray:
     """One agent's flat closed-loop state ``w`` from named parts (``k`` of the adaptive steps
     only, ``theta_hat`` a list with one vector per adaptive step)."""

@@ -4,6 +4,7 @@ and a round stops exactly at its step limit."""
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import sine_ring_network as network
 
 import mascot
 import mascot._simulate as sim
@@ -15,17 +16,6 @@ SOLVERS = pytest.mark.parametrize(
 )
 X0 = np.array([[0.5], [-0.5], [1.0]])
 TS = np.linspace(0.0, 4.0, 21)
-
-
-def network():
-    reg = mascot.FunctionRegressor([lambda x: jnp.sin(x[:1])], dim=1)
-    agents = [mascot.Agent(reg, gains=[(-1.0) ** i], theta=[0.4 * i]) for i in range(1, 4)]
-    return mascot.Network(
-        mascot.ring(3),
-        agents,
-        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
-        mascot.ReferenceGenerator([1.0]),
-    )
 
 
 def start(solver):

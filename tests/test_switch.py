@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import sine_ring_network as ring_network
 
 import mascot
 from mascot._errors import MascotError
@@ -15,17 +16,6 @@ ROSENBROCK = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
 TIGHT = mascot.RosenbrockW(rtol=1e-11, atol=1e-13)
 X0 = np.array([[0.5], [-0.5], [1.0]])
 TS = np.linspace(0.0, 4.0, 41)
-
-
-def ring_network():
-    reg = mascot.FunctionRegressor([lambda x: jnp.sin(x[:1])], dim=1)
-    agents = [mascot.Agent(reg, gains=[(-1.0) ** i], theta=[0.4 * i]) for i in range(1, 4)]
-    return mascot.Network(
-        mascot.ring(3),
-        agents,
-        mascot.BacksteppingDesign(2.0, 0.5, 1.0),
-        mascot.ReferenceGenerator([1.0]),
-    )
 
 
 # -- the tableau ---------------------------------------------------------------------------
