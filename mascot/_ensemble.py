@@ -18,14 +18,9 @@ from ._errors import MascotError
 from ._network import ClosedLoop, Network, _stack
 from ._result import SimulationResult
 from ._simulate import FIRST_ROUND_STEPS, checked_solver, initial_values, next_round, output_grid
-from ._solver._rosenbrock import (
-    DONE,
-    RUNNING,
-    AbstractSolver,
-    advance,
-    initial_state,
-    unfinished,
-)
+from ._solver._base import DONE, RUNNING, AbstractSolver
+from ._solver._loop import advance, unfinished
+from ._solver._state import initial_state
 
 # Batches of fewer members are not made smaller when members finish.
 COMPACT_MIN = 32

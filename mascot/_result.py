@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._network import ClosedLoop, Network
-from ._solver._rosenbrock import DONE, STATUS_TEXT
+from ._solver._base import DONE, STATUS_TEXT
 
 if TYPE_CHECKING:  # xarray loads on the first conversion
     import xarray as xr

@@ -14,15 +14,9 @@ from jaxtyping import ArrayLike
 from ._errors import DivergenceError, MascotError
 from ._network import ClosedLoop, Network
 from ._result import SimulationResult
-from ._solver._rosenbrock import (
-    DONE,
-    RUNNING,
-    STATUS_TEXT,
-    AbstractSolver,
-    advance,
-    initial_state,
-    unfinished,
-)
+from ._solver._base import DONE, RUNNING, STATUS_TEXT, AbstractSolver
+from ._solver._loop import advance, unfinished
+from ._solver._state import initial_state
 from ._solver._switch import AutoSwitch
 
 _advance = eqx.filter_jit(advance)

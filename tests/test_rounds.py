@@ -8,7 +8,7 @@ from helpers import sine_ring_network as network
 
 import mascot
 import mascot._simulate as sim
-from mascot._solver._rosenbrock import initial_state
+from mascot._solver._state import initial_state
 
 ROSENBROCK = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
 SOLVERS = pytest.mark.parametrize(

@@ -12,7 +12,7 @@ import numpy as np
 from .._network import Network
 from .._result import SimulationResult
 from .._simulate import simulate
-from .._solver._rosenbrock import AbstractSolver
+from .._solver._base import AbstractSolver
 
 
 class Scenario(eqx.Module):

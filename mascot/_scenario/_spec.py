@@ -38,8 +38,9 @@ from .._network import Network
 from .._nussbaum import NUSSBAUM_KINDS
 from .._reference import ReferenceGenerator, check_lambda, lambda_roots
 from .._simulate import output_grid
+from .._solver._base import AbstractSolver
 from .._solver._rk_tableau import TABLEAUX
-from .._solver._rosenbrock import AbstractSolver, RosenbrockW
+from .._solver._rosenbrock import RosenbrockW
 from .._solver._switch import AutoSwitch
 from ._expr import compile_expression
 from ._models import (

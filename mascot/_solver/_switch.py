@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from .._errors import MascotError
+from ._base import AbstractSolver, check_count, check_tol
 from ._rk_tableau import TABLEAUX, ExplicitTableau
-from ._rosenbrock import AbstractSolver, RosenbrockW, check_count, check_tol
+from ._rosenbrock import RosenbrockW
 
 
 class AutoSwitch(AbstractSolver):

@@ -1,0 +1,132 @@
+"""A new point of the integration: the vector field, the Jacobian blocks and ``df/dt`` there
+(the starting step at the first point), the peaks of the states and the controls, and the
+output times the step just taken passed (cubic Hermite on ``[t_prev, t]``)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._base import NON_FINITE
+from ._state import LoopState, finite, flat_worst, where
+
+
+def hermite(theta, h, y0, f0, y1, f1):
+    """The cubic Hermite interpolant through ``(y0, f0)`` and ``(y1, f1)`` a step ``h``
+    apart, at the fraction ``theta`` of the step."""
+    h00 = (1 + 2 * theta) * (1 - theta) ** 2
+    h10 = theta * (1 - theta) ** 2
+    h01 = theta**2 * (3 - 2 * theta)
+    h11 = theta**2 * (theta - 1)
+    return jax.tree.map(
+        lambda a, fa, b, fb: h00 * a + h10 * h * fa + h01 * b + h11 * h * fb, y0, f0, y1, f1
+    )
+
+
+def starting_step(solver, y, f, t, t_end):
+    """Hairer, Norsett & Wanner I, II.4, first part: ``0.01 ||y|| / ||f||`` in the error
+    norm's scaling, within ``[1e-10, t_end - t]``."""
+    sc = tuple(solver.atol + solver.rtol * jnp.abs(a) for a in y)
+    d0 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(y, sc, strict=True)]))
+    d1 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(f, sc, strict=True)]))
+    h0 = jnp.where((d0 > 1e-5) & (d1 > 1e-5), 0.01 * d0 / d1, 1e-6)
+    return jnp.clip(h0, 1e-10, jnp.maximum(t_end - t, 1e-10))
+
+
+def refresh(problem, solver, st: LoopState, t_end) -> LoopState:
+    """Evaluate the point ``(st.t, st.y)`` if it is due (``st.fresh`` False), record the peaks
+    and fill the output times up to ``st.t``. ``solver`` is the :class:`RosenbrockW` whose
+    tolerances, Jacobian method and reuse (``jacobian_every``) apply."""
+    due = ~st.fresh
+    due_jac = due & ~st.f_known & (st.jac_age >= solver.jacobian_every)
+
+    first = st.h < 0
+
+    def checked(f, u, jac, f_t, f_s):
+        """A new evaluation, its finiteness, the step size and the worst component."""
+        ok = finite((f, jac, f_t, f_s))
+        h0 = starting_step(solver, st.y, f, st.t, t_end)
+        worst = jnp.where(ok, st.worst, flat_worst((f, f_t)))
+        return f, u, jac, f_t, f_s, ok, jnp.where(first, h0, st.h), worst
+
+    def linearised():
+        return checked(*problem.linearise(st.t, st.y, solver.jacobian))
+
+    def field_only():
+        return checked(*problem.rhs_and_control(st.t, st.y), st.jac, st.f_t, st.f_s)
+
+    def kept():  # the point was evaluated already (a rejected step, or an explicit one)
+        return st.f, st.u, st.jac, st.f_t, st.f_s, jnp.asarray(True), st.h, st.worst
+
+    # with fresh blocks at every step (the default) the field alone is never due: one
+    # branch less to compile (an explicit step brings the field along)
+    otherwise = (
+        kept
+        if solver.jacobian_every == 1
+        else lambda: jax.lax.cond(due & ~st.f_known, field_only, kept)
+    )
+    f, u, jac, f_t, f_s, ok, h, worst = jax.lax.cond(due_jac, linearised, otherwise)
+    f_prev = where(first, f, st.f_prev)
+    span = jnp.where(first, 1.0, st.t - st.t_prev)
+    n_out = st.ts.shape[0]
+
+    def cond_save(carry):
+        upto, _ = carry
+        nxt = st.ts[jnp.minimum(upto, n_out - 1)]
+        return (upto < n_out) & (nxt <= st.t) & ok
+
+    def body_save(carry):
+        upto, saved = carry
+        theta = jnp.where(first, 1.0, (st.ts[upto] - st.t_prev) / span)
+        val = hermite(theta, span, st.y_prev, f_prev, st.y, f)
+        return upto + 1, tuple(b.at[upto].set(v) for b, v in zip(saved, val, strict=True))
+
+    upto, saved = jax.lax.while_loop(cond_save, body_save, (st.saved_upto, st.saved))
+    peak_x = tuple(
+        jnp.maximum(p, jnp.abs(a[..., : p.shape[-1]])) for p, a in zip(st.peak_x, st.y, strict=True)
+    )
+    peak_u = tuple(jnp.maximum(p, jnp.abs(a)) for p, a in zip(st.peak_u, u, strict=True))
+    return eqx.tree_at(
+        lambda q: (
+            q.fresh,
+            q.f_known,
+            q.u,
+            q.f,
+            q.jac,
+            q.f_t,
+            q.f_s,
+            q.h,
+            q.status,
+            q.worst,
+            q.saved,
+            q.saved_upto,
+            q.t_out,
+            q.peak_u,
+            q.peak_x,
+            q.rhs_evals,
+            q.jac_evals,
+            q.jac_age,
+        ),
+        st,
+        (
+            jnp.asarray(True),
+            jnp.asarray(False),
+            u,
+            f,
+            jac,
+            f_t,
+            f_s,
+            h,
+            jnp.where(ok, st.status, NON_FINITE),
+            worst,
+            saved,
+            upto,
+            jnp.where(upto < n_out, st.ts[jnp.minimum(upto, n_out - 1)], jnp.inf),
+            peak_u,
+            peak_x,
+            st.rhs_evals + (due & ~st.f_known),
+            st.jac_evals + due_jac,
+            jnp.where(due_jac, 1, st.jac_age + due),
+        ),
+    )
