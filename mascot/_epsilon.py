@@ -33,6 +33,15 @@ class AbstractEpsilon(eqx.Module):
     def integral(self) -> float:
         """``int_0^inf epsilon(t) dt`` (the paper's bound ``bar epsilon_i``)."""
 
+    def reciprocal(self, t: Float[ArrayLike, ""]) -> Float[Array, ""]:
+        """``1 / epsilon(t)``, the slope of the robust term ``tanh(eta z / epsilon)``.
+
+        A schedule with a closed form overrides it: the compiled field then evaluates one
+        transcendental function for ``1/epsilon`` and its time derivatives (the controller
+        differentiates ``alpha_l`` in ``t``) instead of separate ones for ``epsilon``,
+        ``1/epsilon`` and ``1/epsilon^2``."""
+        return 1.0 / self(t)
+
     def to_dict(self) -> dict:
         fields = {name: float(getattr(self, name)) for name in self.__dataclass_fields__}
         return {"kind": _KINDS_BY_CLASS[type(self)], **fields}
@@ -51,6 +60,9 @@ class ExponentialDecay(AbstractEpsilon):
     def __call__(self, t):
         return self.scale * jnp.exp(-self.rate * jnp.asarray(t))
 
+    def reciprocal(self, t):
+        return jnp.exp(self.rate * jnp.asarray(t)) / self.scale
+
     def integral(self) -> float:
         return self.scale / self.rate
 
@@ -68,6 +80,9 @@ class RationalDecay(AbstractEpsilon):
 
     def __call__(self, t):
         return self.scale / (1.0 + self.rate * jnp.asarray(t)) ** 2
+
+    def reciprocal(self, t):
+        return (1.0 + self.rate * jnp.asarray(t)) ** 2 / self.scale
 
     def integral(self) -> float:
         return self.scale / self.rate

@@ -206,3 +206,39 @@ def test_controller_is_sensitive_to_each_design_constant():
         changed = dict(base, **{key: new})
         d = mascot.BacksteppingDesign(changed["c"], changed["mu"], changed["rho"])
         assert float(mascot_control(d, EX2, **changed, **st).u) != pytest.approx(u0, rel=1e-6)
+
+
+class _ByDivision(mascot.AbstractEpsilon):
+    """A schedule that keeps the default ``reciprocal`` (``1 / epsilon(t)``)."""
+
+    inner: mascot.AbstractEpsilon
+
+    def __call__(self, t):
+        return self.inner(t)
+
+    def integral(self):
+        return self.inner.integral()
+
+
+@pytest.mark.parametrize(
+    "epsilon",
+    [mascot.ExponentialDecay(rate=0.3, scale=2.0), mascot.RationalDecay(rate=0.4, scale=0.5)],
+    ids=["exponential", "rational"],
+)
+def test_closed_form_reciprocal_of_epsilon(epsilon):
+    """The closed forms of ``1/epsilon`` give the controller of ``tanh(eta z / epsilon)``
+    (the default, by division), with its time derivatives up to m = 3."""
+    ts = jnp.linspace(0.0, 50.0, 11)
+    close(epsilon.reciprocal(ts) * epsilon(ts), np.ones(11), 1e-14)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        st = random_state(rng, 3, 1, scale=0.7)
+        c, mu, rho = rng.uniform(0.5, 3, 3), rng.uniform(0.1, 1, 3), rng.uniform(0.5, 2, 3)
+        kw = dict(c=c, mu=mu, rho=rho, lam=mascot.binomial_lambda(3), gamma=0.7, **st)
+        got = mascot_control(mascot.BacksteppingDesign(c, mu, rho, epsilon=epsilon), M3_REG, **kw)
+        ref = mascot_control(
+            mascot.BacksteppingDesign(c, mu, rho, epsilon=_ByDivision(epsilon)), M3_REG, **kw
+        )
+        assert not np.allclose(ref.alpha, 0.0)
+        for name in ("z", "alpha", "k_dot", "zeta_dot", "xi_dot"):
+            close(getattr(got, name), getattr(ref, name), 1e-11)

@@ -177,7 +177,7 @@ def _level(ctx: _Context, w, t, l: int):
     """``alpha_l`` and every step's laws up to ``l`` (a dict of lists), at state ``w``."""
     lay, d, cst = ctx.layout, ctx.design, ctx.const
     x, xi, k, zeta = w[lay.x], w[lay.xi], w[lay.k], w[lay.zeta]
-    eps = d.epsilon(t)
+    inv_eps = d.epsilon.reciprocal(t)
     xid = xi_dot(xi, ctx.s, cst.lam, cst.gamma, cst.is_root)
     unknown = l > lay.known
     if l == 1:
@@ -209,7 +209,7 @@ def _level(ctx: _Context, w, t, l: int):
             eta = jnp.sqrt(1.0 + jnp.sum(da_dx**2))
         else:
             eta = jnp.ones((), w.dtype)
-    robust = jnp.tanh(eta * z / eps)
+    robust = jnp.tanh(eta * z * inv_eps)
     delta = zeta[l - 1] * eta * robust
     info = {key: list(val) for key, val in info.items()}
     info["z"].append(z)
