@@ -84,9 +84,6 @@ def cmd_ensemble(args, progress_cls, console) -> int:
         force=args.force,
         complete=True,
     )
-    import matplotlib.pyplot as plt
-
-    plt.close(figure)
     console().print(_summary_line(summary))
     console().print(f"results written to {out}/ in {summary['total_wall_time_s']:.1f} s")
     return 0 if summary["completed"] == summary["members"] else 3

@@ -137,3 +137,40 @@ def test_bad_arguments_give_one_line_and_exit_2(tmp_path):
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "--t1" in proc.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_writer_modules_load_once_the_loop_compiles(monkeypatch):
+    """The preload thread waits for the start of the integration loop's compilation (JAX's
+    scalar event), not for any other compilation, and ``join`` never waits for it."""
+    from mascot import _cli
+
+    imported = []
+    monkeypatch.setattr(_cli._Preload, "_import", staticmethod(imported.append))
+    pre = _cli._Preload(("json",))
+    _cli._on_scalar_event("/jax/core/compile/backend_compile_duration", 0.0, fun_name="jit(f)")
+    assert not pre.go.wait(0.2) and imported == []
+    _cli._on_scalar_event(
+        "/jax/core/compile/backend_compile_duration", 0.0, fun_name=_cli._LOOP_COMPILE
+    )
+    pre.join()
+    assert imported == ["json"] and _cli._compile_started == []
+    idle = _cli._Preload(("json",))  # no compilation at all (a cached program): join loads
+    idle.join()
+    assert imported == ["json", "json"]
+
+
+def test_jax_reports_the_start_of_the_loop_compilation(monkeypatch):
+    """The event the preload listens for is the one this JAX records."""
+    import jax
+
+    from mascot import _cli
+
+    monkeypatch.setattr(_cli._Preload, "_import", staticmethod(lambda name: None))
+    pre = _cli._Preload(("json",))
+
+    def advance(x):
+        return x * 3.0 + 1.0
+
+    jax.jit(advance).lower(jax.numpy.zeros(17)).compile()
+    assert pre.go.is_set()
+    pre.join()

@@ -76,21 +76,28 @@ def reference(node, env, jitter=None):
 
 
 def check_against_reference(expr, tree, envs):
-    """Evaluates `expr` at every env and compares it with `reference`. (Eager calls: compiling
-    each random expression with `jax.jit` would cost more than it saves.)"""
+    """Evaluates `expr` at every env, with JAX and with NumPy (`Expression.numpy`), and compares
+    both with `reference`. (Eager calls: compiling each random expression with `jax.jit` would
+    cost more than it saves.)"""
     for env in envs:
-        values = np.array([env[n] for n in expr.variables])
-        got = np.asarray(expr(values, np.array([env[n] for n in expr.parameters])))
-        env = dict(env, k=0.75, pi=math.pi, e=math.e)
-        with np.errstate(all="ignore"):
-            want = reference(tree, env)
-            jittered = [reference(tree, env, np.random.default_rng(s)) for s in range(2)]
-        if not all(np.isfinite(jittered)) or not np.isfinite(want):
-            if all(not np.isfinite(w) for w in jittered) and not np.isfinite(want):
-                assert not np.isfinite(got), (expr.text, env, got, want)
-            continue  # at a singularity or an overflow threshold: nothing to compare
-        spread = max(abs(w - want) for w in jittered)
-        assert abs(got - want) <= 1e-9 * max(1.0, abs(want)) + spread, (expr.text, env, got, want)
+        for evaluate in (expr, expr.numpy):
+            check_one(expr, tree, env, evaluate)
+
+
+def check_one(expr, tree, env, evaluate):
+    """`evaluate(values, params)` at one env against `reference`."""
+    values = np.array([env[n] for n in expr.variables])
+    got = np.asarray(evaluate(values, np.array([env[n] for n in expr.parameters])))
+    env = dict(env, k=0.75, pi=math.pi, e=math.e)
+    with np.errstate(all="ignore"):
+        want = reference(tree, env)
+        jittered = [reference(tree, env, np.random.default_rng(s)) for s in range(2)]
+    if not all(np.isfinite(jittered)) or not np.isfinite(want):
+        if all(not np.isfinite(w) for w in jittered) and not np.isfinite(want):
+            assert not np.isfinite(got), (expr.text, env, got, want)
+        return  # at a singularity or an overflow threshold: nothing to compare
+    spread = max(abs(w - want) for w in jittered)
+    assert abs(got - want) <= 1e-9 * max(1.0, abs(want)) + spread, (expr.text, env, got, want)
 
 
 def compile_all(text):
@@ -261,6 +268,26 @@ def test_vmap_over_agents_and_jit():
         return expr(t, p)
 
     np.testing.assert_allclose(apply(tau, jnp.array([1.5]), agents[2]), got[2], rtol=1e-14)
+
+
+def test_numpy_broadcasts_over_leading_axes():
+    """`Expression.numpy` over (agents, probes) grids equals the JAX evaluation point by point,
+    and refuses a last axis of the wrong length."""
+    expr = compile_expression(
+        "min(x1, 2)*sin(t) + i**2 - x1**3/e + atan2(x1, i) + max(t, x1, i)",
+        variables=("t", "x1"),
+        parameters=("i",),
+    )
+    rng = np.random.default_rng(0)
+    values, params = rng.normal(size=(1, 7, 2)), rng.normal(size=(4, 1, 1))
+    got = expr.numpy(values, params)
+    assert got.shape == (4, 7)
+    want = [[float(expr(values[0, q], params[a, 0])) for q in range(7)] for a in range(4)]
+    np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
+    constant = compile_expression("2*pi", variables=(), parameters=("i",))
+    np.testing.assert_array_equal(constant.numpy(None, params[:, 0]), np.full(4, 2 * math.pi))
+    with pytest.raises(ExpressionError, match=r"params have shape \(4, 1, 1\), expected"):
+        compile_expression("i*j", variables=(), parameters=("i", "j")).numpy(None, params)
 
 
 def test_equality_hashing_and_cache():

@@ -3,8 +3,9 @@
 Scenario files write regressors such as `"x1*sin(x2)"` and disturbances such as
 `"(0.6 - 0.1*i)*sin(t)"` as strings. A string is parsed with `ast.parse(..., mode="eval")`, which
 builds a syntax tree and runs nothing, checked against an explicit allow-list, and turned into a
-small stack program evaluated with `jax.numpy`. No text is ever given to `eval`, `exec` or a
-bytecode compiler.
+small stack program evaluated with `jax.numpy` (or, for the checks and per-agent constants
+of building a scenario, with NumPy: `Expression.numpy`). No text is ever given to `eval`,
+`exec` or a bytecode compiler.
 
 Allowed: int and float literals; the names of variables, parameters and constants, and `pi`, `e`;
 binary `+ - * / **`; unary `+ -`; parentheses; calls of the functions in `FUNCTIONS` with
@@ -29,6 +30,7 @@ from typing import Any, NoReturn
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._errors import ScenarioError
 
@@ -38,24 +40,70 @@ MAX_DEPTH = 100  # note that a sum of n terms nests n levels deep
 _MAX_INTEGER_POWER = 1024  # `x**n` with a literal integer |n| up to this is an exact integer power
 
 
-def _min(*args: Any) -> Any:
-    return functools.reduce(jnp.minimum, args)
-
-
-def _max(*args: Any) -> Any:
-    return functools.reduce(jnp.maximum, args)
-
-
 _UNARY_NAMES = "sin cos tan sinh cosh tanh arcsin arccos arctan exp log log10 sqrt abs sign"
+_ALIASES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2"}
+
+
+def _function_table(xp) -> dict[str, Callable[..., Any]]:
+    """The functions of expressions in the array namespace ``xp`` (``jax.numpy`` or NumPy)."""
+    table = {name: getattr(xp, name) for name in _UNARY_NAMES.split()}
+    table |= {alias: getattr(xp, name) for alias, name in _ALIASES.items() if alias != "atan2"}
+    table |= {"arctan2": xp.arctan2, "atan2": xp.arctan2}
+    table["min"] = lambda *args: functools.reduce(xp.minimum, args)
+    table["max"] = lambda *args: functools.reduce(xp.maximum, args)
+    return table
+
+
+_JAX_FUNCTIONS, _NUMPY_FUNCTIONS = _function_table(jnp), _function_table(np)
+_ARITY = {"arctan2": 2, "atan2": 2, "min": -2, "max": -2}
 # name -> (function, number of arguments); -2 means "two or more".
 FUNCTIONS: Mapping[str, tuple[Callable[..., Any], int]] = types.MappingProxyType(
-    {name: (getattr(jnp, name), 1) for name in _UNARY_NAMES.split()}
-    | {"asin": (jnp.arcsin, 1), "acos": (jnp.arccos, 1), "atan": (jnp.arctan, 1)}
-    | {"arctan2": (jnp.arctan2, 2), "atan2": (jnp.arctan2, 2), "min": (_min, -2), "max": (_max, -2)}
+    {name: (f, _ARITY.get(name, 1)) for name, f in _JAX_FUNCTIONS.items()}
 )
 BUILTIN_CONSTANTS: Mapping[str, float] = types.MappingProxyType({"pi": math.pi, "e": math.e})
 _BINARY = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
-_BINARY_FUNCTIONS = {"+": jnp.add, "-": jnp.subtract, "*": jnp.multiply, "/": jnp.divide}
+
+
+def _operators(xp, integer_pow) -> dict[str, Callable[..., Any]]:
+    return {
+        "+": xp.add,
+        "-": xp.subtract,
+        "*": xp.multiply,
+        "/": xp.divide,
+        "**": xp.power,
+        "neg": xp.negative,
+        "ipow": integer_pow,
+    }
+
+
+_JAX_OPERATORS = _operators(jnp, jax.lax.integer_pow)
+_NUMPY_OPERATORS = _operators(np, lambda x, n: np.power(x, float(n)))
+
+
+def _run(program, var, param, operators, functions):
+    """Evaluate a stack program; ``var(k)`` and ``param(k)`` give the k-th variable and
+    parameter (scalars, or arrays that broadcast together)."""
+    stack: list[Any] = []
+    for kind, *args in program:
+        if kind == "const":
+            stack.append(args[0])
+        elif kind == "var":
+            stack.append(var(args[0]))
+        elif kind == "param":
+            stack.append(param(args[0]))
+        elif kind == "neg":
+            stack.append(operators["neg"](stack.pop()))
+        elif kind == "ipow":
+            stack.append(operators["ipow"](stack.pop(), args[0]))
+        elif kind == "call":
+            operands, stack[-args[1] :] = stack[-args[1] :], []
+            stack.append(functions[args[0]](*operands))
+        else:
+            right = stack.pop()
+            stack.append(operators[kind](stack.pop(), right))
+    return stack.pop()
+
+
 # fmt: off
 _REFUSED_OPERATORS = {
     ast.BitXor: "^", ast.BitAnd: "&", ast.BitOr: "|", ast.LShift: "<<", ast.RShift: ">>",
@@ -159,27 +207,37 @@ class Expression:
     def __call__(self, values: Any = None, params: Any = None) -> jax.Array:
         values = self._vector(values, self.variables, "values")
         params = self._vector(params, self.parameters, "params")
-        stack: list[Any] = []
-        for kind, *args in self.program:
-            if kind == "const":
-                stack.append(args[0])
-            elif kind == "var":
-                stack.append(values[args[0]])
-            elif kind == "param":
-                stack.append(params[args[0]])
-            elif kind == "neg":
-                stack.append(jnp.negative(stack.pop()))
-            elif kind == "ipow":
-                stack.append(jax.lax.integer_pow(stack.pop(), args[0]))
-            elif kind == "call":
-                operands, stack[-args[1] :] = stack[-args[1] :], []
-                stack.append(FUNCTIONS[args[0]][0](*operands))
-            else:
-                right = stack.pop()
-                function = jnp.power if kind == "**" else _BINARY_FUNCTIONS[kind]
-                stack.append(function(stack.pop(), right))
+        result = _run(
+            self.program,
+            values.__getitem__,
+            params.__getitem__,
+            _JAX_OPERATORS,
+            _JAX_FUNCTIONS,
+        )
         dtype = jnp.result_type(*[x for x in (values, params) if x.size] or [values])
-        return jnp.asarray(stack.pop(), dtype=dtype).reshape(())
+        return jnp.asarray(result, dtype=dtype).reshape(())
+
+    def numpy(self, values: Any = None, params: Any = None) -> np.ndarray:
+        """The expression in float64 NumPy, broadcast over leading axes: ``values`` of shape
+        ``(..., len(variables))``, ``params`` of shape ``(..., len(parameters))``; the result
+        has their broadcast leading shape. For evaluating many points at once outside the
+        compiled program (no JAX dispatch); invalid operations give NaN or inf silently."""
+        v = np.zeros((0,)) if values is None else np.asarray(values, dtype=np.float64)
+        p = np.zeros((0,)) if params is None else np.asarray(params, dtype=np.float64)
+        for x, names, what in ((v, self.variables, "values"), (p, self.parameters, "params")):
+            if names and (x.ndim == 0 or x.shape[-1] != len(names)):
+                problem = f"{what} have shape {x.shape}, expected (..., {len(names)}) for {names}"
+                raise ExpressionError(problem, self.text)
+        shape = np.broadcast_shapes(v.shape[:-1] if v.ndim else (), p.shape[:-1] if p.ndim else ())
+        with np.errstate(all="ignore"):
+            result = _run(
+                self.program,
+                lambda k: v[..., k],
+                lambda k: p[..., k],
+                _NUMPY_OPERATORS,
+                _NUMPY_FUNCTIONS,
+            )
+        return np.broadcast_to(np.asarray(result, dtype=np.float64), shape).copy()
 
 
 class _Checker:

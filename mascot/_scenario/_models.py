@@ -238,7 +238,7 @@ class ExpressionEpsilon(AbstractEpsilon):
         except ScenarioError as err:
             raise DesignError(str(err)) from None
         probe = np.concatenate([[0.0], np.linspace(0.0, float(horizon), 201)[1:]])
-        values = np.asarray(jax.vmap(expr)(jnp.asarray(probe)))
+        values = expr.numpy(probe[:, None])
         bad = np.flatnonzero(~(np.isfinite(values) & (values > 0)))
         if bad.size:
             k = int(bad[0])
@@ -256,7 +256,7 @@ class ExpressionEpsilon(AbstractEpsilon):
         ``t = 1e6``; ``inf`` when the tail ``t epsilon(t)`` there has not decayed below
         ``1e-3`` of the integral (the integral then looks divergent)."""
         t = np.concatenate([[0.0], np.geomspace(1e-6, 1e6, 20001)])
-        values = np.asarray(jax.vmap(self.expression)(jnp.asarray(t)))
+        values = self.expression.numpy(t[:, None])
         if not np.all(np.isfinite(values)):
             return math.inf
         total = float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(t)))
@@ -387,9 +387,7 @@ def _evaluate(
     expr = compile_expression(
         text, variables=(), parameters=names, constants=constants, where=where
     )
-    # one compiled program per expression (evaluated op by op, each operation compiles alone)
-    values = jax.jit(jax.vmap(lambda p: expr(None, p)))(jnp.asarray(P, dtype=jnp.float64))
-    return np.asarray(values, dtype=np.float64)
+    return expr.numpy(None, np.asarray(P, dtype=np.float64))
 
 
 def _finite_column(values: np.ndarray, indices: np.ndarray, text, path: str, fail: Fail):

@@ -22,8 +22,6 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, NoReturn
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import tomli_w
 
@@ -851,21 +849,18 @@ def _check_known_steps(ctx, item: ResolvedModels, design: BacksteppingDesign) ->
                 f"is {g:g} but agent {i} has g_{l} = {gains[bad[0]]:.6g} "
                 f"({item.paths['gains']}[{l - 1}]); a known gain must be the plant's gain",
             )
+        params = np.asarray(item.values)[:, None, :]  # (agents, probes, parameters)
         for k, expr in enumerate(item.phi[l - 1]):
-            vals = jax.vmap(
-                lambda P, e=expr, l=l: jax.vmap(lambda x: e(x[:l], P))(jnp.asarray(probes_x))
-            )(jnp.asarray(item.values))
-            if np.any(np.asarray(vals) != 0):
+            vals = expr.numpy(probes_x[None, :, :l], params)
+            if np.any(vals != 0):
                 ctx.fail(
                     f"{item.paths['phi']}[{l - 1}][{k}]",
                     f"{expr.text!r} is not 0, but step {l} has a known gain "
                     "(design.known_gains), which requires phi_l = 0 (no uncertainty)",
                 )
         expr = item.tau[l - 1]
-        vals = jax.vmap(lambda P, e=expr: jax.vmap(lambda t: e(t, P))(jnp.asarray(probes_t)))(
-            jnp.asarray(item.values)
-        )
-        if np.any(np.asarray(vals) != 0):
+        vals = expr.numpy(probes_t[None, :, None], params)
+        if np.any(vals != 0):
             ctx.fail(
                 f"{item.paths['tau']}[{l - 1}]",
                 f"{expr.text!r} is not 0, but step {l} has a known gain (design.known_gains), "
@@ -877,7 +872,7 @@ def _assumption_1(models, t1, failures: list[Finding], warnings: list[Finding]) 
     """Nonzero gains; bounded disturbances (probed on ``[0, 10 t1]``)."""
     early = np.linspace(0.0, t1, 401)
     late = np.linspace(t1, 10.0 * t1, 401)[1:]
-    times = jnp.asarray(np.concatenate([early, late]))
+    times = np.concatenate([early, late])
     for item in models:
         if not isinstance(item, ResolvedModels):
             continue  # a prebuilt Agent has nonzero gains by construction
@@ -887,11 +882,7 @@ def _assumption_1(models, t1, failures: list[Finding], warnings: list[Finding]) 
         for l, expr in enumerate(item.tau):
             if not (expr.names_used & {"t"}) and not expr.names_used:
                 continue
-            vals = np.asarray(
-                jax.vmap(lambda P, e=expr: jax.vmap(lambda t: e(t, P))(times))(
-                    jnp.asarray(item.values)
-                )
-            )
+            vals = expr.numpy(times[None, :, None], np.asarray(item.values)[:, None, :])
             path = f"{item.paths['tau']}[{l}]"
             bad = np.argwhere(~np.isfinite(vals))
             if bad.size:
