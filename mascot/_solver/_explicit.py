@@ -10,6 +10,7 @@ is stable up to about ``h |lambda| = tableau.stability`` on the negative real ax
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -36,15 +37,21 @@ def _errors(tab: ExplicitTableau, h, y, ks):
     return err, None if tab.e_low is None else _axpy(zeros, h, tab.e_low, ks)
 
 
+# The field as one traced (and lowered) function that every unrolled stage calls: tracing
+# the controller's nested derivatives once instead of s times saves most of the tracing time
+# of the explicit step (XLA inlines the calls, so the compiled step is the same).
+_field = eqx.filter_jit(lambda problem, t, y: problem.rhs_and_control(t, y))
+
+
 def _unrolled(tab: ExplicitTableau, problem, t, y, f, h):
     a, c = tab.extended()
     s = tab.stages
     ks = [f]
     for i in range(1, s):
-        ks.append(problem.rhs(t + float(c[i]) * h, _axpy(y, h, a[i, :i], ks)))
+        ks.append(_field(problem, t + float(c[i]) * h, _axpy(y, h, a[i, :i], ks))[0])
     y_s = _axpy(y, h, a[s - 1, : s - 1], ks)
     y_new = _axpy(y, h, a[s, :s], ks)
-    f_new, u_new = problem.rhs_and_control(t + h, y_new)
+    f_new, u_new = _field(problem, t + h, y_new)
     err, err_low = _errors(tab, h, y, [*ks, f_new])
     return y_new, err, err_low, f_new, u_new, _h_lambda(h, f_new, ks[-1], y_new, y_s)
 
