@@ -10,10 +10,10 @@ is stable up to about ``h |lambda| = tableau.stability`` on the negative real ax
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._field import field
 from ._linalg import combine
 from ._rk_tableau import ExplicitTableau
 
@@ -37,21 +37,15 @@ def _errors(tab: ExplicitTableau, h, y, ks):
     return err, None if tab.e_low is None else _axpy(zeros, h, tab.e_low, ks)
 
 
-# The field as one traced (and lowered) function that every unrolled stage calls: tracing
-# the controller's nested derivatives once instead of s times saves most of the tracing time
-# of the explicit step (XLA inlines the calls, so the compiled step is the same).
-_field = eqx.filter_jit(lambda problem, t, y: problem.rhs_and_control(t, y))
-
-
 def _unrolled(tab: ExplicitTableau, problem, t, y, f, h):
     a, c = tab.extended()
     s = tab.stages
     ks = [f]
     for i in range(1, s):
-        ks.append(_field(problem, t + float(c[i]) * h, _axpy(y, h, a[i, :i], ks))[0])
+        ks.append(field(problem, t + float(c[i]) * h, _axpy(y, h, a[i, :i], ks))[0])
     y_s = _axpy(y, h, a[s - 1, : s - 1], ks)
     y_new = _axpy(y, h, a[s, :s], ks)
-    f_new, u_new = _field(problem, t + h, y_new)
+    f_new, u_new = field(problem, t + h, y_new)
     err, err_low = _errors(tab, h, y, [*ks, f_new])
     return y_new, err, err_low, f_new, u_new, _h_lambda(h, f_new, ks[-1], y_new, y_s)
 
@@ -64,7 +58,7 @@ def _rolled(tab: ExplicitTableau, problem, t, y, f, h):
     def stage(i, carry):
         ks, _ = carry
         yi = tuple(g + h * combine(a[i], k) for g, k in zip(y, ks, strict=True))
-        fi, ui = problem.rhs_and_control(t + c[i] * h, yi)
+        fi, ui = field(problem, t + c[i] * h, yi)
         return tuple(k.at[i].set(v) for k, v in zip(ks, fi, strict=True)), ui
 
     ks0 = tuple(
@@ -91,9 +85,10 @@ def attempt(tab: ExplicitTableau, problem, t, y, f, h, *, unroll: bool):
     controls at ``(t + h, y_new)`` (the next step's first stage) and the stiffness estimate
     ``h |lambda|``.
 
-    ``unroll`` traces the stages one by one, with the coefficients as constants; otherwise they
-    run in a rolled loop, which compiles the field once instead of ``s`` times but makes a step
-    slower (its dynamic indexing and the combination over all ``s + 1`` stage slots). Measured
+    ``unroll`` writes the stages out one by one, with the coefficients as constants (the field
+    is traced once and called by every stage; XLA inlines the calls and compiles the field
+    ``s`` times); otherwise they run in a rolled loop, which compiles the field once but makes a
+    step slower (its dynamic indexing and the combination over all ``s + 1`` stage slots). Measured
     with Dormand-Prince 5(4) on Example 1 (m = 2), whose transient takes some 55,000 explicit
     steps: 0.84 s unrolled against 1.5 s rolled, for about 1 s more compilation."""
     return (_unrolled if unroll else _rolled)(tab, problem, t, y, f, h)

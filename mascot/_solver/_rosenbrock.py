@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from .._errors import MascotError
 from ._base import AbstractSolver, check_count, check_tol
+from ._field import field
 from ._linalg import UNROLL_MAX, batched_inverse, batched_matvec, combine
 from ._state import LoopState
 from ._tableau import RODAS5P, RosenbrockTableau
@@ -160,7 +161,7 @@ def attempt(problem, solver: RosenbrockW, st: LoopState, h, coupling: str, adjac
 
     def stage(i, us):
         yi = tuple(a + combine(a_mat[i], u) for a, u in zip(st.y, us, strict=True))
-        fi = problem.rhs(st.t + c_vec[i] * h, yi)
+        fi = field(problem, st.t + c_vec[i] * h, yi)[0]
         ui = solve(stage_rhs(i, us, fi))
         return tuple(b.at[i].set(v) for b, v in zip(us, ui, strict=True))
 

@@ -52,10 +52,11 @@ class AutoSwitch(AbstractSolver):
     method's steps. The defaults (``stiff_threshold=None``) are 2.0 for DOPRI5 and 0.6 times
     the boundary, 3.66, for DOP853.
 
-    **Compilation.** Up to order m = 2 the stages are traced one by one (the field compiled
-    once per stage: for DOP853 about 2 s more compilation for Example 1 than a rolled loop,
-    whose steps are 1.5 times slower); from m = 3, or with ``unroll=False``, they run in a
-    rolled loop. ``unroll=True`` forces the traced stages.
+    **Compilation.** Up to order m = 2 the stages are unrolled: each calls one traced field
+    function, which XLA inlines and compiles once per stage (for DOP853 about 1 s more XLA
+    compilation for Example 1 than a rolled loop, whose steps are 1.5 times slower); from
+    m = 3, or with ``unroll=False``, they run in a rolled loop. ``unroll=True`` forces the
+    unrolled stages.
 
     Error norm, step limit and failure handling are ``stiff``'s. In an ensemble
     (:func:`simulate_ensemble`) the members are integrated with ``stiff`` alone: under ``vmap``
