@@ -7,9 +7,7 @@ Exit codes: 0 success; 1 an assumption of the paper fails (``check``); 2 invalid
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -95,73 +93,17 @@ class _Progress:
             self.bar.stop()
 
 
-# What writing the results imports (about 0.9 s), loaded while XLA compiles the integration
-# loop: the compilation releases the interpreter lock, the tracing before it does not (an
-# import then would slow the tracing down by as much as it saves).
-WRITER_MODULES = (
-    "xarray",
-    "netCDF4",
-    "matplotlib.figure",
-    "matplotlib.backends.backend_agg",
-    "matplotlib.patches",
-    "networkx",
-)
-_LOOP_COMPILE = "jit(advance)"
-_compile_started: list[threading.Event] = []
-
-
-def _on_scalar_event(event: str, value: float, **kwargs) -> None:
-    # JAX records the start of every backend compilation as a scalar event
-    if event.endswith("backend_compile_duration") and kwargs.get("fun_name") == _LOOP_COMPILE:
-        for started in _compile_started:
-            started.set()
-
-
-class _Preload:
-    """Import ``modules`` on a background thread once the integration loop's compilation has
-    started (or at :meth:`join`, whichever comes first). A failed import is left for the
-    real import in the main thread to report."""
-
-    _listening = False
-    _import = staticmethod(importlib.import_module)
-
-    def __init__(self, modules: tuple[str, ...]):
-        import jax.monitoring
-
-        if not _Preload._listening:
-            jax.monitoring.register_scalar_listener(_on_scalar_event)
-            _Preload._listening = True
-        self.go = threading.Event()
-        _compile_started.append(self.go)
-        self.thread = threading.Thread(
-            target=self._load, args=(modules,), name="mascot-preload", daemon=True
-        )
-        self.thread.start()
-
-    def _load(self, modules: tuple[str, ...]) -> None:
-        self.go.wait()
-        for name in modules:
-            try:
-                self._import(name)
-            except Exception:
-                return
-
-    def join(self) -> None:
-        self.go.set()
-        _compile_started.remove(self.go)
-        self.thread.join()
-
-
 def _simulate_and_write(scenario, out: Path, *, force: bool, quiet: bool, extra: dict[str, Any]):
     """Simulate ``scenario`` and write its results into ``out``. Returns (metrics, complete)."""
     from ._io import check_output_dir, write_results
     from ._metrics import metrics as compute_metrics
     from ._plot import figures_for
+    from ._preload import Preload
     from ._version import __version__
 
     check_output_dir(out, force=force)
     started = time.perf_counter()
-    preload = _Preload(WRITER_MODULES)
+    preload = Preload()
     progress = _Progress(scenario.name, scenario.t1, quiet)
     try:
         result = scenario.simulate(progress=progress, throw=False)

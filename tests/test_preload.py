@@ -1,0 +1,39 @@
+"""The CLI imports its writers on a thread while XLA compiles the integration loop."""
+
+import jax
+import pytest
+
+from mascot import _preload
+
+
+@pytest.fixture
+def imported(monkeypatch):
+    names = []
+    monkeypatch.setattr(_preload.Preload, "_import", staticmethod(names.append))
+    return names
+
+
+def test_imports_wait_for_the_loop_compilation(imported):
+    """Not any compilation starts the imports, only the loop's; ``join`` never waits for it."""
+    pre = _preload.Preload(("json",))
+    _preload._on_scalar_event(_preload._COMPILE_EVENT, 0.0, fun_name="jit(f)")
+    assert not pre.go.wait(0.2) and imported == []
+    _preload._on_scalar_event(_preload._COMPILE_EVENT, 0.0, fun_name=_preload.LOOP_COMPILE)
+    pre.join()
+    assert imported == ["json"] and _preload._waiting == []
+    idle = _preload.Preload(("json",))  # no compilation at all (a cached program): join loads
+    idle.join()
+    assert imported == ["json", "json"]
+
+
+def test_jax_reports_the_start_of_the_loop_compilation(imported):
+    """The event the preload listens for is the one this JAX records, under the loop's name."""
+    pre = _preload.Preload(("json",))
+
+    def advance(x):
+        return x * 3.0 + 1.0
+
+    assert _preload.LOOP_COMPILE == "jit(advance)"
+    jax.jit(advance).lower(jax.numpy.zeros(17)).compile()
+    assert pre.go.is_set()
+    pre.join()
