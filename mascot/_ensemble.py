@@ -19,25 +19,18 @@ from ._network import ClosedLoop, Network, _stack
 from ._result import SimulationResult
 from ._simulate import FIRST_ROUND_STEPS, checked_solver, initial_values, next_round, output_grid
 from ._solver._base import DONE, RUNNING, AbstractSolver
-from ._solver._loop import advance, unfinished
+from ._solver._loop import advance_members, unfinished
 from ._solver._state import initial_state
 
 # Batches of fewer members are not made smaller when members finish.
 COMPACT_MIN = 32
 
 
-def _member_advance(closed: ClosedLoop, solver, groups, state, t_end, step_limit):
-    return advance(
-        eqx.tree_at(lambda c: c.groups, closed, groups), solver, state, t_end, step_limit
-    )
-
-
 @eqx.filter_jit
 def _advance_all(closed, solver, groups, state, t_end, step_limit):
     """Advance every member towards ``t_end`` until its step count reaches ``step_limit`` (one
     per member); members that stopped stay where they are."""
-    run = jax.vmap(_member_advance, in_axes=(None, None, 0, 0, None, 0))
-    return run(closed, solver, groups, state, t_end, step_limit)
+    return advance_members(closed, solver, groups, state, t_end, step_limit)
 
 
 def _rounds(base: ClosedLoop, solver, groups, state, t1: float, progress):

@@ -16,7 +16,7 @@ from . import _explicit, _rosenbrock
 from ._base import RUNNING, AbstractSolver
 from ._control import control, error_norm, explicit_norm, moved, step_size
 from ._linalg import batched_matvec
-from ._refresh import refresh
+from ._refresh import evaluate, fill_members, refresh
 from ._state import LoopState, where
 
 # power iterations per accepted implicit step for the switch back to the explicit method
@@ -47,16 +47,10 @@ def dominant_eigenvalue(problem, st: LoopState):
     return rho, v
 
 
-def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit=None) -> LoopState:
-    """Integrate from ``state.t`` to ``t_end`` (or until a failure), filling the output buffer;
-    with ``step_limit``, stop as well once ``state.steps`` reaches it (the next call goes on).
-
-    ``problem`` (a :class:`ClosedLoop`) provides ``rhs(t, y)``,
-    ``linearise(t, y, method) -> (f, u, jac, f_t, f_s)``, ``layouts``, ``scatter``, ``index``,
-    ``neighbour_sum`` and ``adjacency``;
-    ``y`` is a tuple of ``(n_g, W_g)`` arrays and ``jac`` the matching ``(n_g, W_g, W_g)`` blocks.
-    ``solver`` is a :class:`RosenbrockW` or an :class:`AutoSwitch` around one.
-    """
+def stepper(problem, solver: AbstractSolver, t_end):
+    """One step attempt from a refreshed state: the Rosenbrock step, or for an
+    :class:`AutoSwitch` the step of the current kind and the switch between them; a state
+    that is not running or has reached ``t_end`` is returned as it is."""
     switching = solver.implicit is not solver
     sw, solver = solver, solver.implicit
     coupling = _rosenbrock.coupling_mode(solver, problem.n)
@@ -152,12 +146,7 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
             ),
         )
 
-    def cond(st: LoopState):
-        going = unfinished(st, t_end)
-        return going if step_limit is None else going & (st.steps < step_limit)
-
-    def body(st: LoopState):
-        st = refresh(problem, solver, st, t_end)
+    def step(st: LoopState) -> LoopState:
         go = (st.status == RUNNING) & (st.t < t_end)
         if not switching:
             return where(go, implicit_step(st), st)
@@ -169,4 +158,73 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
         new = jax.lax.switch(branch, (implicit_step, explicit_step, lambda q: q), core)
         return eqx.tree_at(lambda q: q.saved, new, st.saved)
 
+    return step
+
+
+def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit=None) -> LoopState:
+    """Integrate from ``state.t`` to ``t_end`` (or until a failure), filling the output buffer;
+    with ``step_limit``, stop as well once ``state.steps`` reaches it (the next call goes on).
+
+    ``problem`` (a :class:`ClosedLoop`) provides ``rhs(t, y)``,
+    ``linearise(t, y, method) -> (f, u, jac, f_t, f_s)``, ``layouts``, ``scatter``, ``index``,
+    ``neighbour_sum`` and ``adjacency``;
+    ``y`` is a tuple of ``(n_g, W_g)`` arrays and ``jac`` the matching ``(n_g, W_g, W_g)`` blocks.
+    ``solver`` is a :class:`RosenbrockW` or an :class:`AutoSwitch` around one.
+    """
+    step = stepper(problem, solver, t_end)
+    implicit = solver.implicit
+
+    def cond(st: LoopState):
+        going = unfinished(st, t_end)
+        return going if step_limit is None else going & (st.steps < step_limit)
+
+    def body(st: LoopState):
+        return step(refresh(problem, implicit, st, t_end))
+
     return jax.lax.while_loop(cond, body, state)
+
+
+def advance_members(problem, solver: AbstractSolver, groups, state: LoopState, t_end, step_limit):
+    """:func:`advance` for a batch of members that differ in their agents' parameters
+    (``groups``, the batched ``problem.groups``) and initial values: every leaf of ``state``
+    and ``groups`` has a leading member axis, ``step_limit`` holds one limit per member.
+
+    One loop over the batch, each member with its own step size, vectorised inside the
+    iteration (``jax.vmap`` of the refresh and the step) rather than around a loop per member:
+    a vectorised ``while_loop`` would select every member's whole state, the output buffer
+    included, at every iteration. Here a member that is done keeps its state by a select of
+    the small part, and the outputs are written by :func:`fill_members`."""
+    implicit = solver.implicit
+
+    def member(g):
+        return eqx.tree_at(lambda c: c.groups, problem, g)
+
+    def one_refresh(g, st):
+        return evaluate(member(g), implicit, st, t_end)
+
+    def one_step(g, st):
+        return stepper(member(g), solver, t_end)(st)
+
+    def going(st: LoopState):
+        return unfinished(st, t_end) & (st.steps < step_limit)
+
+    def body(st: LoopState):
+        go = going(st)
+        first = st.h < 0
+        core = eqx.tree_at(lambda q: q.saved, st, ())
+        core = jax.vmap(one_refresh)(groups, core)
+        filled = fill_members(eqx.tree_at(lambda q: q.saved, core, st.saved), first, go)
+        core = eqx.tree_at(
+            lambda q: (q.saved_upto, q.t_out), core, (filled.saved_upto, filled.t_out)
+        )
+        new = jax.vmap(one_step)(groups, core)
+        old = eqx.tree_at(lambda q: q.saved, st, ())
+        new = jax.tree.map(lambda a, b: jnp.where(_members(go, a), a, b), new, old)
+        return eqx.tree_at(lambda q: q.saved, new, filled.saved)
+
+    return jax.lax.while_loop(lambda st: jnp.any(going(st)), body, state)
+
+
+def _members(go, leaf):
+    """``go`` (one flag per member) shaped to broadcast against ``leaf``."""
+    return go.reshape(go.shape + (1,) * (leaf.ndim - 1))

@@ -34,9 +34,9 @@ def starting_step(solver, y, f, t, t_end):
     return jnp.clip(h0, 1e-10, jnp.maximum(t_end - t, 1e-10))
 
 
-def refresh(problem, solver, st: LoopState, t_end) -> LoopState:
-    """Evaluate the point ``(st.t, st.y)`` if it is due (``st.fresh`` False), record the peaks
-    and fill the output times up to ``st.t``. ``solver`` is the :class:`RosenbrockW` whose
+def evaluate(problem, solver, st: LoopState, t_end) -> LoopState:
+    """Evaluate the point ``(st.t, st.y)`` if it is due (``st.fresh`` False) and record the
+    peaks; the output times are :func:`fill`'s. ``solver`` is the :class:`RosenbrockW` whose
     tolerances, Jacobian method and reuse (``jacobian_every``) apply."""
     due = ~st.fresh
     due_jac = due & ~st.f_known & (st.jac_age >= solver.jacobian_every)
@@ -67,22 +67,6 @@ def refresh(problem, solver, st: LoopState, t_end) -> LoopState:
         else lambda: jax.lax.cond(due & ~st.f_known, field_only, kept)
     )
     f, u, jac, f_t, f_s, ok, h, worst = jax.lax.cond(due_jac, linearised, otherwise)
-    f_prev = where(first, f, st.f_prev)
-    span = jnp.where(first, 1.0, st.t - st.t_prev)
-    n_out = st.ts.shape[0]
-
-    def cond_save(carry):
-        upto, _ = carry
-        nxt = st.ts[jnp.minimum(upto, n_out - 1)]
-        return (upto < n_out) & (nxt <= st.t) & ok
-
-    def body_save(carry):
-        upto, saved = carry
-        theta = jnp.where(first, 1.0, (st.ts[upto] - st.t_prev) / span)
-        val = hermite(theta, span, st.y_prev, f_prev, st.y, f)
-        return upto + 1, tuple(b.at[upto].set(v) for b, v in zip(saved, val, strict=True))
-
-    upto, saved = jax.lax.while_loop(cond_save, body_save, (st.saved_upto, st.saved))
     peak_x = tuple(
         jnp.maximum(p, jnp.abs(a[..., : p.shape[-1]])) for p, a in zip(st.peak_x, st.y, strict=True)
     )
@@ -99,9 +83,6 @@ def refresh(problem, solver, st: LoopState, t_end) -> LoopState:
             q.h,
             q.status,
             q.worst,
-            q.saved,
-            q.saved_upto,
-            q.t_out,
             q.peak_u,
             q.peak_x,
             q.rhs_evals,
@@ -120,13 +101,83 @@ def refresh(problem, solver, st: LoopState, t_end) -> LoopState:
             h,
             jnp.where(ok, st.status, NON_FINITE),
             worst,
-            saved,
-            upto,
-            jnp.where(upto < n_out, st.ts[jnp.minimum(upto, n_out - 1)], jnp.inf),
             peak_u,
             peak_x,
             st.rhs_evals + (due & ~st.f_known),
             st.jac_evals + due_jac,
             jnp.where(due_jac, 1, st.jac_age + due),
         ),
+    )
+
+
+def pending(st: LoopState, upto) -> jax.Array:
+    """Whether output time ``upto`` is due: inside the range, passed by ``st.t``, and the last
+    evaluation finite."""
+    n_out = st.ts.shape[0]
+    nxt = st.ts[jnp.minimum(upto, n_out - 1)]
+    return (upto < n_out) & (nxt <= st.t) & (st.status != NON_FINITE)
+
+
+def output(st: LoopState, upto, first):
+    """The solution at output time ``upto``, inside the last step ``[t_prev, t]`` (at the
+    first point, ``first``, the state itself)."""
+    f_prev = where(first, st.f, st.f_prev)
+    span = jnp.where(first, 1.0, st.t - st.t_prev)
+    theta = jnp.where(first, 1.0, (st.ts[upto] - st.t_prev) / span)
+    return hermite(theta, span, st.y_prev, f_prev, st.y, st.f)
+
+
+def next_output(st: LoopState, upto) -> jax.Array:
+    """The output time ``upto`` (the next one to fill), inf after the last."""
+    n_out = st.ts.shape[0]
+    return jnp.where(upto < n_out, st.ts[jnp.minimum(upto, n_out - 1)], jnp.inf)
+
+
+def fill(st: LoopState, first) -> LoopState:
+    """Fill the output times that the last step passed (``first``: the state is the initial
+    point, evaluated just now)."""
+
+    def body(carry):
+        upto, saved = carry
+        val = output(st, upto, first)
+        return upto + 1, tuple(b.at[upto].set(v) for b, v in zip(saved, val, strict=True))
+
+    upto, saved = jax.lax.while_loop(
+        lambda carry: pending(st, carry[0]), body, (st.saved_upto, st.saved)
+    )
+    return eqx.tree_at(
+        lambda q: (q.saved, q.saved_upto, q.t_out), st, (saved, upto, next_output(st, upto))
+    )
+
+
+def refresh(problem, solver, st: LoopState, t_end) -> LoopState:
+    """:func:`evaluate` the new point and :func:`fill` the output times up to it."""
+    return fill(evaluate(problem, solver, st, t_end), st.h < 0)
+
+
+def fill_members(st: LoopState, first, go) -> LoopState:
+    """:func:`fill` for a batch of members (every leaf with a leading member axis), for the
+    members ``go`` only. One member's output a time, written by a scatter into the batch's
+    output buffer: inside a vectorised member loop the buffer would be copied (selected) for
+    every member at every iteration."""
+    members = jnp.arange(go.shape[0])
+    due = jax.vmap(pending)
+
+    def body(carry):
+        upto, saved = carry
+        now = go & due(st, upto)
+        val = jax.vmap(output)(st, jnp.minimum(upto, st.ts.shape[1] - 1), first)
+        at = jnp.where(now, upto, st.ts.shape[1])  # out of range: dropped
+        saved = tuple(
+            b.at[members, at].set(v, mode="drop") for b, v in zip(saved, val, strict=True)
+        )
+        return upto + now, saved
+
+    upto, saved = jax.lax.while_loop(
+        lambda carry: jnp.any(go & due(st, carry[0])), body, (st.saved_upto, st.saved)
+    )
+    return eqx.tree_at(
+        lambda q: (q.saved, q.saved_upto, q.t_out),
+        st,
+        (saved, upto, jax.vmap(next_output)(st, upto)),
     )
