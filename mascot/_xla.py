@@ -13,13 +13,27 @@ networks of thousands of agents run faster on all cores (10^4 agents on 2 cores:
 instead of 2.1 s, with ``PJRT_NPROC=2``). Runs dominated by arithmetic rather than by the number of
 operations (ensembles, networks of thousands of agents) are about 12 % faster with the default
 emitters: ``MASCOT_XLA_DEFAULTS=off`` before the import restores them.
+
+With jaxlib 0.8.1 and later it also switches off XLA's YNNPACK library fusions
+(``--xla_cpu_experimental_ynn_fusion_type=``), which XLA uses for the reductions of batched
+shapes: for mascot's small arrays the library calls cost more than the loops they replace
+(Example 2, 16 ensemble members to t1 = 30: 10.2 s instead of 9.05 s; 10^4 agents: 1.2 s
+instead of 1.4 s for the first 0.1 s). A single run's program contains none of them, and its
+compiled program is the same with the flag. Each flag is added only for a jaxlib that knows it
+(an unknown flag in ``XLA_FLAGS`` aborts the process): :data:`CPU_FLAGS` holds the first
+version of each.
 """
 
 from __future__ import annotations
 
 import os
+import re
 
-CPU_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
+# (flag, the first jaxlib that knows it)
+CPU_FLAGS = (
+    ("--xla_cpu_use_fusion_emitters=false", (0, 5, 3)),
+    ("--xla_cpu_experimental_ynn_fusion_type=", (0, 8, 1)),
+)
 
 # One thread for the CPU client's task runner. XLA's CPU runtime runs a sequence of kernels
 # that touches any buffer over 512 bytes as a dataflow graph on that runner, handing small
@@ -29,6 +43,19 @@ CPU_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
 ENV_DEFAULTS = {"PJRT_NPROC": "1"}
 # other names for the same setting: a user's value of any of them wins
 _ENV_ALIASES = {"PJRT_NPROC": ("PJRT_NPROC", "NPROC")}
+
+
+def _jaxlib_version() -> tuple[int, ...]:
+    """The installed jaxlib's version as numbers (``0.10.2`` -> ``(0, 10, 2)``), ``(0,)`` when
+    it cannot be read (then no flag is added)."""
+    from importlib import metadata
+
+    try:
+        text = metadata.version("jaxlib")
+    except metadata.PackageNotFoundError:
+        return (0,)
+    found = re.match(r"(\d+)\.(\d+)(?:\.(\d+))?", text)
+    return tuple(int(g) for g in found.groups() if g is not None) if found else (0,)
 
 
 def _backends_started() -> bool:
@@ -49,7 +76,10 @@ def configure() -> list[str]:
     if _backends_started():
         return []
     current = os.environ.get("XLA_FLAGS", "")
-    added = [f for f in CPU_FLAGS if f.split("=")[0] not in current]
+    version = _jaxlib_version()
+    added = [
+        flag for flag, first in CPU_FLAGS if version >= first and flag.split("=")[0] not in current
+    ]
     if added:
         os.environ["XLA_FLAGS"] = " ".join([current, *added]).strip()
     for name, value in ENV_DEFAULTS.items():

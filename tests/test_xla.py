@@ -11,12 +11,14 @@ import pytest
 from mascot import _xla
 
 FLAG = "--xla_cpu_use_fusion_emitters"
+YNN = "--xla_cpu_experimental_ynn_fusion_type"
 
 
 @pytest.fixture
 def fresh(monkeypatch):
     """As if JAX had not created its backends yet, with no XLA_FLAGS of the user's."""
     monkeypatch.setattr(_xla, "_backends_started", lambda: False)
+    monkeypatch.setattr(_xla, "_jaxlib_version", lambda: (0, 10, 2))
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     monkeypatch.delenv("MASCOT_XLA_DEFAULTS", raising=False)
     for name in ("PJRT_NPROC", "NPROC"):
@@ -25,15 +27,15 @@ def fresh(monkeypatch):
 
 
 def test_flags_are_added_when_the_user_set_none(fresh):
-    assert _xla.configure() == [f"{FLAG}=false", "PJRT_NPROC=1"]
-    assert os.environ["XLA_FLAGS"] == f"{FLAG}=false"
+    assert _xla.configure() == [f"{FLAG}=false", f"{YNN}=", "PJRT_NPROC=1"]
+    assert os.environ["XLA_FLAGS"] == f"{FLAG}=false {YNN}="
     assert os.environ["PJRT_NPROC"] == "1"
 
 
 @pytest.mark.parametrize("name", ["PJRT_NPROC", "NPROC"])
 def test_a_user_thread_count_wins(fresh, name):
     fresh.setenv(name, "4")
-    assert _xla.configure() == [f"{FLAG}=false"]
+    assert _xla.configure() == [f"{FLAG}=false", f"{YNN}="]
     assert os.environ[name] == "4"
     assert name == "PJRT_NPROC" or "PJRT_NPROC" not in os.environ
 
@@ -44,13 +46,39 @@ def test_other_user_flags_are_kept(fresh):
     assert os.environ["XLA_FLAGS"].split() == [
         "--xla_cpu_enable_fast_math=false",
         f"{FLAG}=false",
+        f"{YNN}=",
     ]
 
 
 def test_a_user_choice_of_the_same_flag_wins(fresh):
-    fresh.setenv("XLA_FLAGS", f"{FLAG}=true")
+    fresh.setenv("XLA_FLAGS", f"{FLAG}=true {YNN}=individual_dot")
     assert _xla.configure() == ["PJRT_NPROC=1"]
-    assert os.environ["XLA_FLAGS"] == f"{FLAG}=true"
+    assert os.environ["XLA_FLAGS"] == f"{FLAG}=true {YNN}=individual_dot"
+
+
+@pytest.mark.parametrize(
+    ("version", "flags"),
+    [
+        ((0, 4, 30), []),
+        ((0, 5, 1), []),
+        ((0, 5, 3), [f"{FLAG}=false"]),
+        ((0, 8, 0), [f"{FLAG}=false"]),
+        ((0, 8, 1), [f"{FLAG}=false", f"{YNN}="]),
+        ((0,), []),
+    ],
+)
+def test_only_flags_the_installed_jaxlib_knows(fresh, version, flags):
+    """An unknown flag in XLA_FLAGS aborts the process: jaxlib 0.5.1 does not know the fusion
+    emitters flag, 0.8.0 not the YNNPACK one (checked by installing each version)."""
+    fresh.setattr(_xla, "_jaxlib_version", lambda: version)
+    assert _xla.configure() == [*flags, "PJRT_NPROC=1"]
+    assert os.environ.get("XLA_FLAGS", "") == " ".join(flags)
+
+
+def test_the_installed_jaxlib_version_is_read():
+    import jaxlib
+
+    assert _xla._jaxlib_version() == tuple(int(p) for p in jaxlib.__version__.split(".")[:3])
 
 
 @pytest.mark.parametrize("off", ["off", "0", "false", "NO"])
@@ -79,4 +107,4 @@ def test_importing_mascot_first_sets_the_flag_in_a_new_process():
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
-    assert out.stdout.split() == [f"{FLAG}=false", "1"]
+    assert out.stdout.split() == [f"{FLAG}=false", f"{YNN}=", "1"]
