@@ -4,14 +4,10 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import TYPE_CHECKING
 
 import equinox as eqx
 
 from .._errors import MascotError
-
-if TYPE_CHECKING:
-    from ._rosenbrock import RosenbrockW
 
 # Status codes of a run.
 RUNNING, DONE, MAX_STEPS, STEP_COLLAPSE, NON_FINITE = 0, 1, 2, 3, 4
@@ -44,9 +40,9 @@ class AbstractSolver(eqx.Module):
 
     @property
     @abc.abstractmethod
-    def implicit(self) -> RosenbrockW:
-        """The Rosenbrock integrator of the stiff phases (the solver itself, or the one a
-        switching solver hands over to)."""
+    def implicit(self) -> AbstractSolver:
+        """The Rosenbrock integrator of the stiff phases (a :class:`RosenbrockW`: the solver
+        itself, or the one a switching solver hands over to)."""
 
     @property
     @abc.abstractmethod
