@@ -1,6 +1,7 @@
 """Batched ensembles: one compiled call integrates ``B`` copies of a network that differ in their
 initial values (and in the root's ``gamma`` that follows from them) or in their agents'
-parameters, each member with its own adaptive step size (``jax.vmap`` of the whole loop)."""
+parameters, each member with its own adaptive step size (one loop over the batch, the members
+vectorised inside each iteration: ``_solver._loop.advance_members``)."""
 
 from __future__ import annotations
 

@@ -48,8 +48,9 @@ class Preload:
     def __init__(self, modules: tuple[str, ...] = WRITER_MODULES):
         import jax.monitoring
 
-        if not Preload._listening:
-            jax.monitoring.register_scalar_listener(_on_scalar_event)
+        register = getattr(jax.monitoring, "register_scalar_listener", None)
+        if not Preload._listening and register is not None:  # older JAX: imports at join()
+            register(_on_scalar_event)
             Preload._listening = True
         self.go = threading.Event()
         _waiting.append(self.go)
@@ -64,7 +65,7 @@ class Preload:
             try:
                 self._import(name)
             except Exception:
-                return
+                continue
 
     def join(self) -> None:
         """Start the imports if they have not started, and wait for them."""

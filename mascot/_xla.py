@@ -46,16 +46,22 @@ _ENV_ALIASES = {"PJRT_NPROC": ("PJRT_NPROC", "NPROC")}
 
 
 def _jaxlib_version() -> tuple[int, ...]:
-    """The installed jaxlib's version as numbers (``0.10.2`` -> ``(0, 10, 2)``), ``(0,)`` when
-    it cannot be read (then no flag is added)."""
+    """The installed jaxlib's version as numbers (``0.10.2`` -> ``(0, 10, 2)``; a pre-release
+    one below its release, ``0.8.1rc1`` -> ``(0, 8, 0)``), ``(0,)`` when it cannot be read
+    (then no flag is added)."""
     from importlib import metadata
 
     try:
         text = metadata.version("jaxlib")
     except metadata.PackageNotFoundError:
         return (0,)
-    found = re.match(r"(\d+)\.(\d+)(?:\.(\d+))?", text)
-    return tuple(int(g) for g in found.groups() if g is not None) if found else (0,)
+    found = re.match(r"(\d+)\.(\d+)(?:\.(\d+))?(.*)", text)
+    if not found:
+        return (0,)
+    numbers = [int(g) for g in found.groups()[:3] if g is not None]
+    if re.match(r"[.-]?(dev|rc|a|b|alpha|beta)", found.group(4)):
+        numbers[-1] -= 1  # a pre-release comes before its release: 0.8.1rc1 < 0.8.1
+    return tuple(numbers)
 
 
 def _backends_started() -> bool:

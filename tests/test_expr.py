@@ -290,6 +290,19 @@ def test_numpy_broadcasts_over_leading_axes():
         compile_expression("i*j", variables=(), parameters=("i", "j")).numpy(None, params)
 
 
+def test_numpy_integer_powers_are_the_compiled_ones():
+    """`x**n` by the same products as `jax.lax.integer_pow`: a check in NumPy of a regressor
+    that is 0 in the compiled field finds 0 (with `np.power`, 9 of these 21 probes did not)."""
+    expr = compile_expression("x1**3 - x1**2*x1 + x1**-3 - 1/(x1**2*x1)", variables=("x1",))
+    probes = np.random.default_rng(0).normal(scale=2.0, size=(21, 1))
+    np.testing.assert_array_equal(expr.numpy(probes), np.zeros(21))
+    jaxed = np.array([float(expr(p)) for p in probes])
+    np.testing.assert_array_equal(jaxed, np.zeros(21))
+    cube = compile_expression("x1**7", variables=("x1",))
+    np.testing.assert_array_equal(cube.numpy(probes), [float(cube(p)) for p in probes])
+    assert float(compile_expression("x1**0", variables=("x1",)).numpy(2.5)) == 1.0
+
+
 def test_equality_hashing_and_cache():
     a = compile_expression("x1 + W", variables=("x1",), parameters=("W",))
     assert compile_expression("x1 + W", variables=["x1"], parameters=["W"]) is a

@@ -37,3 +37,17 @@ def test_jax_reports_the_start_of_the_loop_compilation(imported):
     jax.jit(advance).lower(jax.numpy.zeros(17)).compile()
     assert pre.go.is_set()
     pre.join()
+
+
+def test_a_failed_import_does_not_stop_the_others(monkeypatch):
+    names = []
+
+    def load(name):
+        if name == "missing":
+            raise ImportError(name)
+        names.append(name)
+
+    monkeypatch.setattr(_preload.Preload, "_import", staticmethod(load))
+    pre = _preload.Preload(("missing", "json"))
+    pre.join()
+    assert names == ["json"]

@@ -78,7 +78,26 @@ def test_only_flags_the_installed_jaxlib_knows(fresh, version, flags):
 def test_the_installed_jaxlib_version_is_read():
     import jaxlib
 
-    assert _xla._jaxlib_version() == tuple(int(p) for p in jaxlib.__version__.split(".")[:3])
+    assert _xla._jaxlib_version()[:2] == tuple(int(p) for p in jaxlib.__version__.split(".")[:2])
+
+
+@pytest.mark.parametrize(
+    ("text", "version"),
+    [
+        ("0.10.2", (0, 10, 2)),
+        ("0.9.0.1", (0, 9, 0)),
+        ("0.8.1rc1", (0, 8, 0)),
+        ("0.5.3.dev20250101", (0, 5, 2)),
+        ("0.7.0+cuda12", (0, 7, 0)),
+        ("0.6", (0, 6)),
+        ("nightly", (0,)),
+    ],
+)
+def test_versions_are_parsed_with_pre_releases_before_their_release(monkeypatch, text, version):
+    from importlib import metadata
+
+    monkeypatch.setattr(metadata, "version", lambda name: text)
+    assert _xla._jaxlib_version() == version
 
 
 @pytest.mark.parametrize("off", ["off", "0", "false", "NO"])
@@ -107,4 +126,5 @@ def test_importing_mascot_first_sets_the_flag_in_a_new_process():
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
-    assert out.stdout.split() == [f"{FLAG}=false", f"{YNN}=", "1"]
+    known = [flag for flag, first in _xla.CPU_FLAGS if _xla._jaxlib_version() >= first]
+    assert out.stdout.split() == [*known, "1"]

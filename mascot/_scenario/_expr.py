@@ -77,7 +77,24 @@ def _operators(xp, integer_pow) -> dict[str, Callable[..., Any]]:
 
 
 _JAX_OPERATORS = _operators(jnp, jax.lax.integer_pow)
-_NUMPY_OPERATORS = _operators(np, lambda x, n: np.power(x, float(n)))
+
+
+def _numpy_integer_pow(x, n: int):
+    """``x**n`` by the same squarings and products as ``jax.lax.integer_pow`` (so that a
+    check in NumPy sees the compiled field's values: ``x**3 - x**2*x`` is exactly 0 in both)."""
+    if n == 0:
+        return np.ones_like(x, dtype=np.float64)
+    k, base, acc = abs(n), np.asarray(x, dtype=np.float64), None
+    while k > 0:
+        if k & 1:
+            acc = base if acc is None else acc * base
+        k >>= 1
+        if k > 0:
+            base = base * base
+    return 1.0 / acc if n < 0 else acc
+
+
+_NUMPY_OPERATORS = _operators(np, _numpy_integer_pow)
 
 
 def _run(program, var, param, operators, functions):
@@ -224,6 +241,7 @@ class Expression:
         compiled program (no JAX dispatch); invalid operations give NaN or inf silently."""
         v = np.zeros((0,)) if values is None else np.asarray(values, dtype=np.float64)
         p = np.zeros((0,)) if params is None else np.asarray(params, dtype=np.float64)
+        v = v[None] if v.ndim == 0 and len(self.variables) == 1 else v
         for x, names, what in ((v, self.variables, "values"), (p, self.parameters, "params")):
             if names and (x.ndim == 0 or x.shape[-1] != len(names)):
                 problem = f"{what} have shape {x.shape}, expected (..., {len(names)}) for {names}"

@@ -17,16 +17,10 @@ from ._base import RUNNING, AbstractSolver
 from ._control import control, error_norm, explicit_norm, moved, step_size
 from ._linalg import batched_matvec
 from ._refresh import evaluate, fill_members, refresh
-from ._state import LoopState, where
+from ._state import LoopState, unfinished, where
 
 # power iterations per accepted implicit step for the switch back to the explicit method
 POWER_ITERATIONS = 2
-
-
-def unfinished(st: LoopState, t_end) -> jax.Array:
-    """Whether ``advance`` has work left: running, and short of ``t_end`` or with the field at
-    the last accepted point not yet evaluated (the output times up to it not yet filled)."""
-    return (st.status == RUNNING) & ((st.t < t_end) | ~st.fresh)
 
 
 def dominant_eigenvalue(problem, st: LoopState):
