@@ -140,9 +140,11 @@ class ClosedLoop(eqx.Module):
     n: int = eqx.field(static=True)
     # agent order -> position in the concatenated groups (None: the groups are already in order)
     order: tuple[int, ...] | None = eqx.field(static=True)
-    senders: Array
-    receivers: Array
-    weights: Array
+    # the edges of a large network (None for a small one, whose sums use ``dense``: two small
+    # networks that differ in their edges then share one compiled loop)
+    senders: Array | None
+    receivers: Array | None
+    weights: Array | None
     dense: Array | None  # the (n, n) adjacency matrix of a small network (one product per sum)
 
     def __init__(self, network: Network, gammas: np.ndarray):
@@ -180,10 +182,11 @@ class ClosedLoop(eqx.Module):
         identity = np.array_equal(concat, np.arange(n))
         self.order = None if identity else tuple(int(k) for k in np.argsort(concat))
         topo = network.topology
-        self.senders = jnp.asarray(topo.senders)
-        self.receivers = jnp.asarray(topo.receivers)
-        self.weights = jnp.asarray(topo.weights)
-        self.dense = jnp.asarray(topo.adjacency) if n <= DENSE_MAX_AGENTS else None
+        small = n <= DENSE_MAX_AGENTS
+        self.senders = None if small else jnp.asarray(topo.senders)
+        self.receivers = None if small else jnp.asarray(topo.receivers)
+        self.weights = None if small else jnp.asarray(topo.weights)
+        self.dense = jnp.asarray(topo.adjacency) if small else None
 
     def neighbour_sum(self, z: Float[Array, " n"]) -> Float[Array, " n"]:
         """``sum_j a_ij z_j`` for an agent-ordered vector ``z``: one dense product for a small
