@@ -103,8 +103,8 @@ def _simulate_and_write(scenario, out: Path, *, force: bool, quiet: bool, extra:
 
     check_output_dir(out, force=force)
     started = time.perf_counter()
-    preload = Preload()
     progress = _Progress(scenario.name, scenario.t1, quiet)
+    preload = Preload()
     try:
         result = scenario.simulate(progress=progress, throw=False)
     finally:

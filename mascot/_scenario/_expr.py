@@ -41,13 +41,13 @@ _MAX_INTEGER_POWER = 1024  # `x**n` with a literal integer |n| up to this is an 
 
 
 _UNARY_NAMES = "sin cos tan sinh cosh tanh arcsin arccos arctan exp log log10 sqrt abs sign"
-_ALIASES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2"}
+_ALIASES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan"}
 
 
 def _function_table(xp) -> dict[str, Callable[..., Any]]:
     """The functions of expressions in the array namespace ``xp`` (``jax.numpy`` or NumPy)."""
     table = {name: getattr(xp, name) for name in _UNARY_NAMES.split()}
-    table |= {alias: getattr(xp, name) for alias, name in _ALIASES.items() if alias != "atan2"}
+    table |= {alias: getattr(xp, name) for alias, name in _ALIASES.items()}
     table |= {"arctan2": xp.arctan2, "atan2": xp.arctan2}
     table["min"] = lambda *args: functools.reduce(xp.minimum, args)
     table["max"] = lambda *args: functools.reduce(xp.maximum, args)

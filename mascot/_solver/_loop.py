@@ -205,14 +205,13 @@ def advance_members(problem, solver: AbstractSolver, groups, state: LoopState, t
     def body(st: LoopState):
         go = going(st)
         first = st.h < 0
-        core = eqx.tree_at(lambda q: q.saved, st, ())
-        core = jax.vmap(one_refresh)(groups, core)
+        old = eqx.tree_at(lambda q: q.saved, st, ())
+        core = jax.vmap(one_refresh)(groups, old)
         filled = fill_members(eqx.tree_at(lambda q: q.saved, core, st.saved), first, go)
         core = eqx.tree_at(
             lambda q: (q.saved_upto, q.t_out), core, (filled.saved_upto, filled.t_out)
         )
         new = jax.vmap(one_step)(groups, core)
-        old = eqx.tree_at(lambda q: q.saved, st, ())
         new = jax.tree.map(lambda a, b: jnp.where(_members(go, a), a, b), new, old)
         return eqx.tree_at(lambda q: q.saved, new, filled.saved)
 
