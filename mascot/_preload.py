@@ -13,7 +13,7 @@ from __future__ import annotations
 import importlib
 import threading
 
-from ._solver._loop import advance
+from ._compile import forget, loop_compile_started
 
 WRITER_MODULES = (
     "xarray",
@@ -23,17 +23,6 @@ WRITER_MODULES = (
     "matplotlib.patches",
     "networkx",
 )
-# JAX's name of the compiled integration loop (``eqx.filter_jit(advance)``)
-LOOP_COMPILE = f"jit({advance.__name__})"
-_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
-_waiting: list[threading.Event] = []
-
-
-def _on_scalar_event(event: str, value: float, **kwargs) -> None:
-    # JAX records the start of every backend compilation as a scalar event of this name
-    if event == _COMPILE_EVENT and kwargs.get("fun_name") == LOOP_COMPILE:
-        for go in _waiting:
-            go.set()
 
 
 class Preload:
@@ -42,18 +31,10 @@ class Preload:
     is not compiled). A failed import is left for the real import in the main thread to
     report."""
 
-    _listening = False
     _import = staticmethod(importlib.import_module)
 
     def __init__(self, modules: tuple[str, ...] = WRITER_MODULES):
-        import jax.monitoring
-
-        register = getattr(jax.monitoring, "register_scalar_listener", None)
-        if not Preload._listening and register is not None:  # older JAX: imports at join()
-            register(_on_scalar_event)
-            Preload._listening = True
-        self.go = threading.Event()
-        _waiting.append(self.go)
+        self.go = loop_compile_started()  # an older JAX reports no compilation: at join()
         self.thread = threading.Thread(
             target=self._load, args=(modules,), name="mascot-preload", daemon=True
         )
@@ -70,6 +51,5 @@ class Preload:
     def join(self) -> None:
         """Start the imports if they have not started, and wait for them."""
         self.go.set()
-        if self.go in _waiting:
-            _waiting.remove(self.go)
+        forget(self.go)
         self.thread.join()

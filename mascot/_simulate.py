@@ -5,21 +5,20 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
+from ._compile import compile_other_kind
+from ._compile import compiled_advance as _advance
 from ._errors import DivergenceError, MascotError
 from ._network import ClosedLoop, Network
 from ._result import SimulationResult
 from ._solver._base import DONE, RUNNING, STATUS_TEXT, AbstractSolver
-from ._solver._loop import advance, unfinished
+from ._solver._loop import KINDS, unfinished
 from ._solver._state import initial_state
 from ._solver._switch import AutoSwitch
-
-_advance = eqx.filter_jit(advance)
 
 
 def _matrix(name: str, value, shape: tuple[int, int]) -> np.ndarray:
@@ -172,13 +171,19 @@ def simulate(
         closed.layouts, t0, y0j, jnp.asarray(grid), stiff=solver.implicit is solver
     )
     t_end, per_round = jnp.asarray(t1), FIRST_ROUND_STEPS
+    other = compile_other_kind(closed, solver, state, t_end)
     while bool(unfinished(state, t_end)):
         started = time.perf_counter()
-        state = _advance(closed, solver, state, t_end, state.steps + per_round)
+        kind = None if solver.implicit is solver else KINDS[int(state.stiff)]
+        if other is not None and kind == other.kind:
+            other.join()
+        state = _advance(closed, solver, state, t_end, state.steps + per_round, kind)
         jax.block_until_ready(state.t)
         per_round = next_round(per_round, time.perf_counter() - started)
         if progress is not None:
             progress(float(state.t), t1)
+    if other is not None:
+        other.join()
     wall = time.perf_counter() - start
     status = int(state.status)
     if status == RUNNING:

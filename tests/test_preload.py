@@ -3,7 +3,7 @@
 import jax
 import pytest
 
-from mascot import _preload
+from mascot import _compile, _preload
 
 
 @pytest.fixture
@@ -16,11 +16,11 @@ def imported(monkeypatch):
 def test_imports_wait_for_the_loop_compilation(imported):
     """Not any compilation starts the imports, only the loop's; ``join`` never waits for it."""
     pre = _preload.Preload(("json",))
-    _preload._on_scalar_event(_preload._COMPILE_EVENT, 0.0, fun_name="jit(f)")
+    _compile._on_scalar_event(_compile._COMPILE_EVENT, 0.0, fun_name="jit(f)")
     assert not pre.go.wait(0.2) and imported == []
-    _preload._on_scalar_event(_preload._COMPILE_EVENT, 0.0, fun_name=_preload.LOOP_COMPILE)
+    _compile._on_scalar_event(_compile._COMPILE_EVENT, 0.0, fun_name=_compile.LOOP_COMPILE)
     pre.join()
-    assert imported == ["json"] and _preload._waiting == []
+    assert imported == ["json"] and _compile._waiting == []
     idle = _preload.Preload(("json",))  # no compilation at all (a cached program): join loads
     idle.join()
     assert imported == ["json", "json"]
@@ -33,7 +33,7 @@ def test_jax_reports_the_start_of_the_loop_compilation(imported):
     def advance(x):
         return x * 3.0 + 1.0
 
-    assert _preload.LOOP_COMPILE == "jit(advance)"
+    assert _compile.LOOP_COMPILE == "jit(advance)"
     jax.jit(advance).lower(jax.numpy.zeros(17)).compile()
     assert pre.go.is_set()
     pre.join()

@@ -8,7 +8,8 @@ from helpers import sine_ring_network as network
 
 import mascot
 import mascot._simulate as sim
-from mascot._solver._state import initial_state
+from mascot._solver._loop import KINDS
+from mascot._solver._state import initial_state, unfinished
 
 ROSENBROCK = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
 SOLVERS = pytest.mark.parametrize(
@@ -32,9 +33,15 @@ def start(solver):
 
 
 def one_piece(solver):
-    """The run as one call of the compiled loop, without a step limit."""
+    """The run as one call of the compiled loop without a step limit (for a switching solver,
+    one such call of each kind's loop until the run switches)."""
     closed, state = start(solver)
-    return sim._advance(closed, solver, state, jnp.asarray(4.0))
+    t_end = jnp.asarray(4.0)
+    if solver.implicit is solver:
+        return sim._advance(closed, solver, state, t_end)
+    while bool(unfinished(state, t_end)):
+        state = sim._advance(closed, solver, state, t_end, None, KINDS[int(state.stiff)])
+    return state
 
 
 @SOLVERS
@@ -49,8 +56,14 @@ def test_rounds_of_steps_give_the_run_in_one_piece(monkeypatch, solver):
     assert r.stats["steps"] == int(whole.steps)
     # one report per round of 7 steps, in increasing time, the last one at t1; the run ends
     # with the recording of its last point, which takes a round of its own when the last step
-    # completes a round
-    assert len(seen) == int(whole.steps) // 7 + 1
+    # completes a round. A switching run also ends a round where it switches between its two
+    # loops (explicit and implicit steps)
+    rounds = int(whole.steps) // 7 + 1
+    switches = r.stats["switches"]
+    assert switches == int(whole.switches)
+    assert rounds <= len(seen) <= rounds + switches
+    if solver.implicit is not solver:
+        assert switches > 0 and len(seen) > rounds
     assert np.all(np.diff(seen) >= 0) and seen[-1] == 4.0
     np.testing.assert_allclose(r.x, np.asarray(whole.saved[0])[:, :, :1], rtol=0, atol=1e-12)
     np.testing.assert_allclose(r.peak_u, np.asarray(whole.peak_u[0]), rtol=1e-12)

@@ -12,9 +12,14 @@ import pytest
 from helpers import sine_ring_network as ring_network
 
 import mascot
+from mascot import _compile
+from mascot._compile import compiled_advance
 from mascot._errors import MascotError
+from mascot._simulate import initial_values
 from mascot._solver import _explicit
+from mascot._solver._loop import KINDS
 from mascot._solver._rk_tableau import DOP853, DOPRI5
+from mascot._solver._state import initial_state, unfinished
 
 ROSENBROCK = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
 TIGHT = mascot.RosenbrockW(rtol=1e-11, atol=1e-13)
@@ -125,6 +130,53 @@ def test_forced_switching_back_and_forth_matches_a_tight_run():
     np.testing.assert_allclose(r.peak_u, ref.peak_u, rtol=6e-3)
 
 
+def test_the_two_loops_take_the_steps_of_the_combined_loop():
+    """A switching run as two compiled loops, one per kind of step, each ending at a switch
+    (what ``simulate`` runs), against one loop that takes both kinds: the same steps, and the
+    same solution to rounding (the explicit loop evaluates the field without the Jacobian, so
+    the field after a switch comes from another compiled expression)."""
+    ping_pong = mascot.AutoSwitch(
+        stiff=ROSENBROCK, stiff_threshold=1e-12, stiff_after=3, nonstiff_after=3,
+        nonstiff_threshold=1e12,
+    )  # fmt: skip
+    net = ring_network()
+    _, _, closed, y0 = initial_values(net, X0)
+    t_end = jnp.asarray(4.0)
+    start = initial_state(
+        closed.layouts, 0.0, tuple(jnp.asarray(a) for a in y0), jnp.asarray(TS), stiff=False
+    )
+    combined = compiled_advance(closed, ping_pong, start, t_end)
+    state, calls = start, []
+    while bool(unfinished(state, t_end)):
+        calls.append(KINDS[int(state.stiff)])
+        state = compiled_advance(closed, ping_pong, state, t_end, None, calls[-1])
+    assert int(state.switches) == int(combined.switches) >= 20
+    assert len(calls) == int(state.switches) + 1 and calls[:2] == ["explicit", "implicit"]
+    for key in ("steps", "explicit_steps", "rhs_evals"):
+        assert int(getattr(state, key)) == int(getattr(combined, key)), key
+    # a Jacobian for each switch to implicit steps, none at an explicit step's point
+    assert int(state.jac_evals) < int(combined.jac_evals)
+    np.testing.assert_allclose(state.saved[0], combined.saved[0], rtol=0, atol=1e-10)
+    with pytest.raises(ValueError, match="kind must be"):
+        compiled_advance(closed, ping_pong, start, t_end, None, "both")
+
+
+def test_a_failure_compiling_the_second_loop_reaches_the_caller(monkeypatch):
+    """The loop of the other kind compiles on a thread; what it raises is raised by
+    ``simulate`` in the caller's thread, and the run does not hang waiting for it."""
+    real = _compile.compiled_advance
+
+    def failing(closed, solver, state, t_end, step_limit=None, kind=None):
+        if kind == "implicit":
+            raise RuntimeError("compilation of the implicit loop failed")
+        return real(closed, solver, state, t_end, step_limit, kind)
+
+    monkeypatch.setattr(_compile, "compiled_advance", failing)
+    with pytest.raises(RuntimeError, match="implicit loop failed"):
+        mascot.simulate(ring_network(), 1.0, X0, solver=mascot.AutoSwitch(stiff=ROSENBROCK))
+    assert _compile._waiting == []
+
+
 @pytest.mark.parametrize(
     "kwargs",
     # DOP853's steps on the ring reach its default threshold (h |lambda| = 3.66) after about
@@ -139,7 +191,7 @@ def test_explicit_throughout_matches_a_tight_run(kwargs):
     r = mascot.simulate(net, 4.0, X0, ts=TS, solver=auto)
     ref = mascot.simulate(net, 4.0, X0, ts=TS, solver=TIGHT)
     assert r.stats["switches"] == 0 and r.stats["explicit_steps"] == r.stats["steps"]
-    assert r.stats["jacobian_evaluations"] == 1  # the starting point only
+    assert r.stats["jacobian_evaluations"] == 0  # the explicit loop evaluates the field alone
     np.testing.assert_allclose(r.x, ref.x, rtol=0, atol=1e-5)  # RosenbrockW alone: 4.4e-6
     # peaks are sampled at the accepted steps, which differ between the runs
     np.testing.assert_allclose(r.peak_u, ref.peak_u, rtol=3e-3)

@@ -2,38 +2,36 @@
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-UNROLL_MAX = 32
+UNROLL_MAX = 16
 
 
 def batched_inverse(M: Float[Array, "b w w"]) -> Float[Array, "b w w"]:
-    """Inverses of a batch of small matrices by Gauss-Jordan elimination with partial pivoting.
+    """Inverses of a batch of small matrices.
 
-    For ``W <= 32`` (the blocks of one agent) the loop over columns is unrolled at trace time:
-    a few dozen fused array operations on the whole batch, several times faster on a CPU than
-    one LAPACK call per block, and each later solve is a batched matrix-vector product. Larger
-    blocks loop over the columns in the compiled code."""
+    For ``W <= 16`` (one agent's block up to order m = 2) by Gauss-Jordan elimination with
+    partial pivoting, the loop over columns unrolled at trace time: a few dozen fused array
+    operations on the whole batch, several times faster on a CPU than one LAPACK call per
+    block, and each later solve is a batched matrix-vector product. Larger blocks use LAPACK's
+    LU (``jnp.linalg.inv``): the unrolled elimination grows the program like ``W^2`` and its
+    compilation with it (m = 3, ``W = 18``: 2 s more compilation for a run 1.5 % faster; m = 4,
+    ``W = 28``: 1.8 s more and no faster), and the blocks' share of a step falls as ``W``
+    grows."""
     b, w, _ = M.shape
+    if w > UNROLL_MAX:
+        return jnp.linalg.inv(M)
     A = jnp.concatenate([M, jnp.broadcast_to(jnp.eye(w, dtype=M.dtype), M.shape)], axis=2)
     rows = jnp.arange(w)
-
-    def eliminate(k, A):
+    for k in range(w):
         col = jnp.where(rows[None, :] >= k, jnp.abs(A[:, :, k]), -1.0)
         piv = jnp.argmax(col, axis=1)
         pivot = jnp.take_along_axis(A, piv[:, None, None], axis=1)[:, 0]
         A = jnp.where((rows[None, :] == piv[:, None])[..., None], A[:, k][:, None, :], A)
         pivot = pivot / jnp.take(pivot, k, axis=1)[:, None]
         A = A - A[:, :, k][:, :, None] * pivot[:, None, :]
-        return A.at[:, k].set(pivot)
-
-    if w <= UNROLL_MAX:
-        for k in range(w):
-            A = eliminate(k, A)
-    else:
-        A = jax.lax.fori_loop(0, w, eliminate, A)
+        A = A.at[:, k].set(pivot)
     return A[:, :, w:]
 
 

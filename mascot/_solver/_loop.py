@@ -4,7 +4,12 @@ loop is not stiff and switches in both directions.
 
 Each iteration of the loop refreshes the current point (``_refresh``: field, Jacobian blocks,
 peaks, output times), then takes one step attempt of the current kind; acceptance and the
-next step size are ``_control``'s."""
+next step size are ``_control``'s.
+
+An :class:`AutoSwitch` run can also be compiled as two loops, one of each kind of step
+(``kind="explicit"`` or ``"implicit"``), each ending where the run switches to the other
+kind: two smaller programs, which XLA compiles on two threads at once (``simulate`` does), and
+the explicit one holds neither the Jacobian nor the Rosenbrock stages."""
 
 from __future__ import annotations
 
@@ -41,10 +46,14 @@ def dominant_eigenvalue(problem, st: LoopState):
     return rho, v
 
 
-def stepper(problem, solver: AbstractSolver, t_end):
+KINDS = ("explicit", "implicit")
+
+
+def stepper(problem, solver: AbstractSolver, t_end, kind: str | None = None):
     """One step attempt from a refreshed state: the Rosenbrock step, or for an
-    :class:`AutoSwitch` the step of the current kind and the switch between them; a state
-    that is not running or has reached ``t_end`` is returned as it is."""
+    :class:`AutoSwitch` the step of the current kind and the switch between them (with
+    ``kind``, only steps of that kind); a state that is not running or has reached ``t_end``
+    is returned as it is."""
     switching = solver.implicit is not solver
     sw, solver = solver, solver.implicit
     coupling = _rosenbrock.coupling_mode(solver, problem.n)
@@ -147,17 +156,32 @@ def stepper(problem, solver: AbstractSolver, t_end):
         # A branch that leaves the state as it is instead of a select of every leaf (which
         # took 10 of the 24 us of an explicit step), and the output buffer kept out of the
         # branches.
-        branch = jnp.where(go, jnp.where(st.stiff, 0, 1), 2)
         core = eqx.tree_at(lambda q: q.saved, st, ())
-        new = jax.lax.switch(branch, (implicit_step, explicit_step, lambda q: q), core)
+        if kind is None:
+            branch = jnp.where(go, jnp.where(st.stiff, 0, 1), 2)
+            new = jax.lax.switch(branch, (implicit_step, explicit_step, lambda q: q), core)
+        else:
+            one = implicit_step if kind == "implicit" else explicit_step
+            new = jax.lax.cond(go, one, lambda q: q, core)
         return eqx.tree_at(lambda q: q.saved, new, st.saved)
 
     return step
 
 
-def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit=None) -> LoopState:
+def advance(
+    problem,
+    solver: AbstractSolver,
+    state: LoopState,
+    t_end,
+    step_limit=None,
+    kind: str | None = None,
+) -> LoopState:
     """Integrate from ``state.t`` to ``t_end`` (or until a failure), filling the output buffer;
     with ``step_limit``, stop as well once ``state.steps`` reaches it (the next call goes on).
+    For an :class:`AutoSwitch`, ``kind`` (``"explicit"`` or ``"implicit"``) takes steps of that
+    kind only and stops as well where the run switches (``state.stiff`` says which kind goes
+    on); the explicit loop evaluates the field alone, and the implicit one the Jacobian blocks
+    at its first point. ``None`` takes both kinds in one loop.
 
     ``problem`` (a :class:`ClosedLoop`) provides ``rhs(t, y)``,
     ``linearise(t, y, method) -> (f, u, jac, f_t, f_s)``, ``layouts``, ``scatter``, ``index``,
@@ -165,15 +189,21 @@ def advance(problem, solver: AbstractSolver, state: LoopState, t_end, step_limit
     ``y`` is a tuple of ``(n_g, W_g)`` arrays and ``jac`` the matching ``(n_g, W_g, W_g)`` blocks.
     ``solver`` is a :class:`RosenbrockW` or an :class:`AutoSwitch` around one.
     """
-    step = stepper(problem, solver, t_end)
+    if kind not in (None, *KINDS):
+        raise ValueError(f"kind must be None, 'explicit' or 'implicit', got {kind!r}")
+    if solver.implicit is solver:
+        kind = None  # one kind of step only
+    step = stepper(problem, solver, t_end, kind)
     implicit = solver.implicit
 
     def cond(st: LoopState):
         going = unfinished(st, t_end)
+        if kind is not None:
+            going = going & (st.stiff == (kind == "implicit"))
         return going if step_limit is None else going & (st.steps < step_limit)
 
     def body(st: LoopState):
-        return step(refresh(problem, implicit, st, t_end))
+        return step(refresh(problem, implicit, st, t_end, jacobian=kind != "explicit"))
 
     return jax.lax.while_loop(cond, body, state)
 

@@ -34,12 +34,15 @@ def starting_step(solver, y, f, t, t_end):
     return jnp.clip(h0, 1e-10, jnp.maximum(t_end - t, 1e-10))
 
 
-def evaluate(problem, solver, st: LoopState, t_end) -> LoopState:
+def evaluate(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) -> LoopState:
     """Evaluate the point ``(st.t, st.y)`` if it is due (``st.fresh`` False) and record the
     peaks; the output times are :func:`fill`'s. ``solver`` is the :class:`RosenbrockW` whose
-    tolerances, Jacobian method and reuse (``jacobian_every``) apply."""
+    tolerances, Jacobian method and reuse (``jacobian_every``) apply. ``jacobian=False`` (a
+    loop of explicit steps) evaluates the field alone and leaves the blocks due."""
     due = ~st.fresh
     due_jac = due & ~st.f_known & (st.jac_age >= solver.jacobian_every)
+    if not jacobian:
+        due_jac = jnp.zeros_like(due_jac)
 
     first = st.h < 0
 
@@ -63,10 +66,13 @@ def evaluate(problem, solver, st: LoopState, t_end) -> LoopState:
     # branch less to compile (an explicit step brings the field along)
     otherwise = (
         kept
-        if solver.jacobian_every == 1
+        if solver.jacobian_every == 1 and jacobian
         else lambda: jax.lax.cond(due & ~st.f_known, field_only, kept)
     )
-    f, u, jac, f_t, f_s, ok, h, worst = jax.lax.cond(due_jac, linearised, otherwise)
+    if jacobian:
+        f, u, jac, f_t, f_s, ok, h, worst = jax.lax.cond(due_jac, linearised, otherwise)
+    else:
+        f, u, jac, f_t, f_s, ok, h, worst = otherwise()
     peak_x = tuple(
         jnp.maximum(p, jnp.abs(a[..., : p.shape[-1]])) for p, a in zip(st.peak_x, st.y, strict=True)
     )
@@ -150,9 +156,9 @@ def fill(st: LoopState, first) -> LoopState:
     )
 
 
-def refresh(problem, solver, st: LoopState, t_end) -> LoopState:
+def refresh(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) -> LoopState:
     """:func:`evaluate` the new point and :func:`fill` the output times up to it."""
-    return fill(evaluate(problem, solver, st, t_end), st.h < 0)
+    return fill(evaluate(problem, solver, st, t_end, jacobian=jacobian), st.h < 0)
 
 
 def fill_members(st: LoopState, first, go) -> LoopState:

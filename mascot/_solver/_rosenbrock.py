@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from .._errors import MascotError
 from ._base import AbstractSolver, check_count, check_tol
 from ._field import field
-from ._linalg import UNROLL_MAX, batched_inverse, batched_matvec, combine
+from ._linalg import batched_inverse, batched_matvec, combine
 from ._state import LoopState
 from ._tableau import RODAS5P, RosenbrockTableau
 
@@ -113,10 +113,7 @@ def attempt(problem, solver: RosenbrockW, st: LoopState, h, coupling: str, adjac
         q = problem.scatter([pv[:, 0] for pv in p_vec])
         if coupling == "exact":
             cap = jnp.eye(q.shape[0], dtype=q.dtype) - q[:, None] * adjacency
-            # small: unrolled Gauss-Jordan (no library call); larger: LU (O(n^3 / 3))
-            k_inv = (
-                batched_inverse(cap[None])[0] if q.shape[0] <= UNROLL_MAX else jnp.linalg.inv(cap)
-            )
+            k_inv = batched_inverse(cap[None])[0]
 
             def capacitance_solve(b):
                 return k_inv @ b

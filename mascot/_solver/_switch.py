@@ -56,7 +56,9 @@ class AutoSwitch(AbstractSolver):
     function, which XLA inlines and compiles once per stage (for DOP853 about 1 s more XLA
     compilation for Example 1 than a rolled loop, whose steps are 1.5 times slower); from
     m = 3, or with ``unroll=False``, they run in a rolled loop. ``unroll=True`` forces the
-    unrolled stages.
+    unrolled stages. :func:`simulate` compiles the explicit and the implicit steps as two
+    loops, each of which returns where the run switches, on two threads at once (see
+    ``mascot._compile``); the explicit loop evaluates no Jacobian.
 
     Error norm, step limit and failure handling are ``stiff``'s. In an ensemble
     (:func:`simulate_ensemble`) the members are integrated with ``stiff`` alone: under ``vmap``

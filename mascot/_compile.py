@@ -1,0 +1,99 @@
+"""When the integration loop compiles, and compiling the second loop of a switching run on a
+thread of its own.
+
+An :class:`AutoSwitch` run uses two compiled loops, one of explicit and one of implicit steps
+(``_solver._loop.advance``, ``kind``). XLA compiles with the interpreter lock released, so
+:class:`CompileAhead` compiles the loop a run does not start with on a thread while the first
+one compiles and runs (Example 2, a new process: 8.5 -> 8.0 s; the compilation for order
+m = 4, with the larger blocks inverted by LAPACK, 33.1 -> 26.8 s). Tracing
+holds the lock: the thread traces first, and the caller waits for the start of its backend
+compilation (JAX's scalar event below) before it traces its own loop, so that the longer
+compilation, the implicit loop's, starts as early as it can.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import equinox as eqx
+import jax
+
+from ._solver._loop import KINDS, advance
+
+compiled_advance = eqx.filter_jit(advance)
+# JAX's name of the compiled integration loop (``eqx.filter_jit(advance)``)
+LOOP_COMPILE = f"jit({advance.__name__})"
+_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+_waiting: list[threading.Event] = []
+_listening = False
+
+
+def _on_scalar_event(event: str, value: float, **kwargs) -> None:
+    # JAX records the start of every backend compilation as a scalar event of this name
+    if event == _COMPILE_EVENT and kwargs.get("fun_name") == LOOP_COMPILE:
+        for started in tuple(_waiting):
+            started.set()
+
+
+def loop_compile_started() -> threading.Event:
+    """An event set at the next start of the integration loop's backend compilation (or by
+    the caller: with an older JAX, which does not report it, it is never set otherwise).
+    :func:`forget` it when done."""
+    global _listening
+    import jax.monitoring
+
+    register = getattr(jax.monitoring, "register_scalar_listener", None)
+    if not _listening and register is not None:
+        register(_on_scalar_event)
+        _listening = True
+    started = threading.Event()
+    _waiting.append(started)
+    return started
+
+
+def forget(started: threading.Event) -> None:
+    if started in _waiting:
+        _waiting.remove(started)
+
+
+class CompileAhead(threading.Thread):
+    """Compile, by a call of the loop that takes no step, the loop of the ``kind`` of step a
+    switching run does not start with. ``start()`` returns once that compilation has begun
+    (or the call has ended: a program compiled before is not compiled again); :meth:`join`
+    re-raises what the call raised."""
+
+    def __init__(self, closed, solver, state, t_end, kind: str):
+        super().__init__(name=f"mascot-compile-{kind}")
+        self.args, self.kind, self.error = (closed, solver, state, t_end), kind, None
+        self.started = loop_compile_started()
+
+    def start(self) -> None:
+        super().start()
+        self.started.wait()
+        forget(self.started)
+
+    def run(self) -> None:
+        closed, solver, state, t_end = self.args
+        try:
+            out = compiled_advance(closed, solver, state, t_end, state.steps, self.kind)
+            jax.block_until_ready(out)
+        except BaseException as err:  # handed to the caller's thread by join()
+            self.error = err
+        finally:
+            self.started.set()
+
+    def join(self, timeout: float | None = None) -> None:
+        super().join(timeout)
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err
+
+
+def compile_other_kind(closed, solver, state, t_end) -> CompileAhead | None:
+    """For a switching ``solver``, a started :class:`CompileAhead` of the loop of the kind of
+    step that ``state`` does not start with; None for a solver of one kind."""
+    if solver.implicit is solver:
+        return None
+    ahead = CompileAhead(closed, solver, state, t_end, KINDS[1 - int(state.stiff)])
+    ahead.start()
+    return ahead
