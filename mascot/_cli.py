@@ -7,6 +7,7 @@ Exit codes: 0 success; 1 an assumption of the paper fails (``check``); 2 invalid
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -312,5 +313,16 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
 
 
+def entry() -> None:
+    """The ``mascot`` command: :func:`main`, then, once every result is written and the output
+    streams are flushed, an exit that skips the interpreter's teardown (JAX's backends and
+    compiled programs, matplotlib: 0.3-0.5 s after a run that drew its figures). An exception
+    that escapes ``main`` takes the ordinary way out, with its traceback."""
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -56,15 +56,45 @@ def forget(started: threading.Event) -> None:
         _waiting.remove(started)
 
 
-class CompileAhead(threading.Thread):
+class Background(threading.Thread):
+    """``fn(*args)`` on a thread of its own; :meth:`join` re-raises what it raised (with
+    ``reraise=False``, drops it: a warm-up whose real call repeats the work and reports)."""
+
+    def __init__(self, name: str, fn, *args, reraise: bool = True):
+        super().__init__(name=name)
+        self.fn, self.args, self.reraise, self.error = fn, args, reraise, None
+
+    def run(self) -> None:
+        try:
+            jax.block_until_ready(self.fn(*self.args))
+        except BaseException as err:  # handed to the caller's thread by join()
+            self.error = err
+        finally:
+            self.finished()
+
+    def finished(self) -> None:
+        """Called on the thread when ``fn`` has returned or raised."""
+
+    def join(self, timeout: float | None = None) -> None:
+        super().join(timeout)
+        if self.error is not None:
+            err, self.error = self.error, None
+            if self.reraise:
+                raise err
+
+
+class CompileAhead(Background):
     """Compile, by a call of the loop that takes no step, the loop of the ``kind`` of step a
     switching run does not start with. ``start()`` returns once that compilation has begun
     (or the call has ended: a program compiled before is not compiled again); :meth:`join`
     re-raises what the call raised."""
 
     def __init__(self, closed, solver, state, t_end, kind: str):
-        super().__init__(name=f"mascot-compile-{kind}")
-        self.args, self.kind, self.error = (closed, solver, state, t_end), kind, None
+        super().__init__(
+            f"mascot-compile-{kind}",
+            lambda: compiled_advance(closed, solver, state, t_end, state.steps, kind),
+        )
+        self.kind = kind
         self.started = loop_compile_started()
 
     def start(self) -> None:
@@ -72,21 +102,8 @@ class CompileAhead(threading.Thread):
         self.started.wait()
         forget(self.started)
 
-    def run(self) -> None:
-        closed, solver, state, t_end = self.args
-        try:
-            out = compiled_advance(closed, solver, state, t_end, state.steps, self.kind)
-            jax.block_until_ready(out)
-        except BaseException as err:  # handed to the caller's thread by join()
-            self.error = err
-        finally:
-            self.started.set()
-
-    def join(self, timeout: float | None = None) -> None:
-        super().join(timeout)
-        if self.error is not None:
-            err, self.error = self.error, None
-            raise err
+    def finished(self) -> None:
+        self.started.set()
 
 
 def compile_other_kind(closed, solver, state, t_end) -> CompileAhead | None:

@@ -9,16 +9,18 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Hashable, Mapping, Sequence
-from typing import Any, Literal, final
+from typing import TYPE_CHECKING, Any, Literal, final
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import networkx as nx
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int, Shaped
 
 from ._errors import MascotError, TopologyError
+
+if TYPE_CHECKING:  # networkx loads when a topology is converted from or to it
+    import networkx as nx
 
 _THEOREM = "the graph has no directed spanning tree, which Theorem 1 requires"
 
@@ -303,6 +305,8 @@ class Topology(eqx.Module):
         (any sortable hashables) are numbered `1..n` in sorted order: agent `k` is
         `sorted(G.nodes)[k - 1]`.
         """
+        import networkx as nx
+
         if not isinstance(G, nx.DiGraph) or G.is_multigraph():
             raise TopologyError(
                 f"G must be a networkx.DiGraph (not a multigraph), got {type(G).__name__}; for an "
@@ -538,6 +542,8 @@ class Topology(eqx.Module):
 
     def to_networkx(self) -> nx.DiGraph:
         """A `networkx.DiGraph` on nodes `1..n` with edge `(j, i, weight=a_ij)` for `j -> i`."""
+        import networkx as nx
+
         G = nx.DiGraph()
         G.add_nodes_from(range(1, self.n + 1))
         G.add_weighted_edges_from(self.edges())

@@ -2,7 +2,7 @@
 
 A cold ``mascot run`` or ``mascot reproduce`` spends seconds in XLA compiling the integration
 loop, with the interpreter lock released, and then about 0.9 s importing what writes the
-results (xarray, netCDF4, matplotlib, networkx). :class:`Preload` does those imports on a
+results (xarray, netCDF4, matplotlib). :class:`Preload` does those imports on a
 thread during that compilation. It waits for JAX's event at the start of the loop's backend
 compilation: importing during the tracing before it would slow the tracing down by as much as
 it saves.
@@ -21,7 +21,6 @@ WRITER_MODULES = (
     "matplotlib.figure",
     "matplotlib.backends.backend_agg",
     "matplotlib.patches",
-    "networkx",
 )
 
 

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._compile import Background
 from ._network import ClosedLoop, Network
 from ._solver._base import DONE, STATUS_TEXT
 
@@ -21,6 +22,19 @@ if TYPE_CHECKING:  # xarray loads on the first conversion
 @eqx.filter_jit
 def _signals_on_grid(closed: ClosedLoop, ts, states):
     return jax.vmap(closed.signals)(ts, states)
+
+
+def warm_signals(closed: ClosedLoop, n_times: int, y: tuple[jax.Array, ...]) -> Background:
+    """Compile the controller signals of :meth:`SimulationResult.to_xarray` for a run with
+    ``n_times`` output times and states shaped like ``y``, by a call on zeros on a thread
+    (while the run goes on: about 0.6 s for the paper's cases). Its errors are dropped: the
+    real call repeats the work and reports them."""
+    ts = jnp.zeros(n_times)
+    states = tuple(jnp.zeros((n_times,) + a.shape, a.dtype) for a in y)
+    warmup = Background("mascot-compile-signals", _signals_on_grid, closed, ts, states)
+    warmup.reraise = False
+    warmup.start()
+    return warmup
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,13 +56,17 @@ class SimulationResult:
     x0: np.ndarray
     xi0: np.ndarray
     diverged: dict[str, Any] | None = None
+    # the compilation of to_xarray's signals, if one was started during the run
+    warmup: Background | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def complete(self) -> bool:
         return self.status == DONE
 
     @classmethod
-    def from_loop(cls, *, network, closed, state, status, gammas, x0, xi0, wall_time, solver):
+    def from_loop(
+        cls, *, network, closed, state, status, gammas, x0, xi0, wall_time, solver, warmup=None
+    ):
         upto = int(state.saved_upto)
         states = tuple(np.asarray(a)[:upto] for a in state.saved)
         ts = np.asarray(state.ts)[:upto]
@@ -99,6 +117,7 @@ class SimulationResult:
             x0=x0,
             xi0=xi0,
             diverged=diverged,
+            warmup=warmup,
         )
 
     # -- agent-ordered views ------------------------------------------------------------
@@ -134,6 +153,8 @@ class SimulationResult:
         import xarray as xr
 
         n, m, T = self.network.n, self.network.m, self.ts.size
+        if self.warmup is not None:
+            self.warmup.join()
         sigs = _signals_on_grid(
             self.closed, jnp.asarray(self.ts), tuple(map(jnp.asarray, self.states))
         )

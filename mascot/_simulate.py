@@ -14,7 +14,7 @@ from ._compile import compile_other_kind
 from ._compile import compiled_advance as _advance
 from ._errors import DivergenceError, MascotError
 from ._network import ClosedLoop, Network
-from ._result import SimulationResult
+from ._result import SimulationResult, warm_signals
 from ._solver._base import DONE, RUNNING, STATUS_TEXT, AbstractSolver
 from ._solver._loop import KINDS, unfinished
 from ._solver._state import initial_state
@@ -172,12 +172,16 @@ def simulate(
     )
     t_end, per_round = jnp.asarray(t1), FIRST_ROUND_STEPS
     other = compile_other_kind(closed, solver, state, t_end)
+    warmup = None
     while bool(unfinished(state, t_end)):
         started = time.perf_counter()
         kind = None if solver.implicit is solver else KINDS[int(state.stiff)]
         if other is not None and kind == other.kind:
             other.join()
         state = _advance(closed, solver, state, t_end, state.steps + per_round, kind)
+        if warmup is None and (other is None or not other.is_alive()):
+            # the loops are compiled: the dataset's signals compile on a free core as it runs
+            warmup = warm_signals(closed, grid.size, y0j)
         jax.block_until_ready(state.t)
         per_round = next_round(per_round, time.perf_counter() - started)
         if progress is not None:
@@ -198,6 +202,7 @@ def simulate(
         xi0=xi0_used,
         wall_time=wall,
         solver=solver,
+        warmup=warmup,
     )
     if status != DONE and throw:
         err = DivergenceError(result.message)

@@ -9,6 +9,11 @@ import pytest
 import xarray as xr
 
 from mascot._cli import main
+from mascot._scenario._check import check_scenario
+
+
+def mascot_check_text(path) -> str:
+    return check_scenario(path).text
 
 
 @pytest.fixture(scope="module")
@@ -137,3 +142,18 @@ def test_bad_arguments_give_one_line_and_exit_2(tmp_path):
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "--t1" in proc.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_the_command_exits_with_its_code_and_its_whole_output(tmp_path):
+    """The ``mascot`` command skips the interpreter's teardown (``os._exit``) after ``main``:
+    what it printed to a pipe must still all arrive, and the exit code be ``main``'s."""
+    scenario = tmp_path / "s.toml"
+    assert main(["init", str(scenario)]) == 0
+    proc = subprocess.run(
+        [sys.executable, "-m", "mascot._cli", "check", str(scenario)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    report = mascot_check_text(scenario)
+    assert proc.returncode == 0 and proc.stdout == report and len(report) > 200
