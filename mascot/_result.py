@@ -31,8 +31,9 @@ def warm_signals(closed: ClosedLoop, n_times: int, y: tuple[jax.Array, ...]) -> 
     real call repeats the work and reports them."""
     ts = jnp.zeros(n_times)
     states = tuple(jnp.zeros((n_times,) + a.shape, a.dtype) for a in y)
-    warmup = Background("mascot-compile-signals", _signals_on_grid, closed, ts, states)
-    warmup.reraise = False
+    warmup = Background(
+        "mascot-compile-signals", _signals_on_grid, closed, ts, states, reraise=False
+    )
     warmup.start()
     return warmup
 

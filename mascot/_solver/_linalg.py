@@ -5,20 +5,19 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-UNROLL_MAX = 16
+UNROLL_MAX = 20
 
 
 def batched_inverse(M: Float[Array, "b w w"]) -> Float[Array, "b w w"]:
     """Inverses of a batch of small matrices.
 
-    For ``W <= 16`` (one agent's block up to order m = 2) by Gauss-Jordan elimination with
-    partial pivoting, the loop over columns unrolled at trace time: a few dozen fused array
-    operations on the whole batch, several times faster on a CPU than one LAPACK call per
-    block, and each later solve is a batched matrix-vector product. Larger blocks use LAPACK's
-    LU (``jnp.linalg.inv``): the unrolled elimination grows the program like ``W^2`` and its
-    compilation with it (m = 3, ``W = 18``: 2 s more compilation for a run 1.5 % faster; m = 4,
-    ``W = 28``: 1.8 s more and no faster), and the blocks' share of a step falls as ``W``
-    grows."""
+    For ``W <= 20`` (one agent's block up to order m = 3 with a parameter per step) by
+    Gauss-Jordan elimination with partial pivoting, the loop over columns unrolled at trace
+    time: a few dozen fused array operations on the whole batch, several times faster on a CPU
+    than one LAPACK call per block, and each later solve is a batched matrix-vector product.
+    Larger blocks use LAPACK's LU (``jnp.linalg.inv``): the unrolled elimination grows the
+    program like ``W^2`` and its compilation with it (order m = 4, ``W = 28``: 1.8 s more
+    compilation, and the run no faster)."""
     b, w, _ = M.shape
     if w > UNROLL_MAX:
         return jnp.linalg.inv(M)
