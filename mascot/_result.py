@@ -24,11 +24,27 @@ def _signals_on_grid(closed: ClosedLoop, ts, states):
     return jax.vmap(closed.signals)(ts, states)
 
 
-def warm_signals(closed: ClosedLoop, n_times: int, y: tuple[jax.Array, ...]) -> Background:
+_warmed: set = set()
+
+
+def warm_signals(closed: ClosedLoop, n_times: int, y: tuple[jax.Array, ...]) -> Background | None:
     """Compile the controller signals of :meth:`SimulationResult.to_xarray` for a run with
     ``n_times`` output times and states shaped like ``y``, by a call on zeros on a thread
-    (while the run goes on: about 0.6 s for the paper's cases). Its errors are dropped: the
-    real call repeats the work and reports them."""
+    (while the run goes on: about 0.6 s for the paper's cases; :func:`simulate` joins it
+    before it returns). Its errors are dropped: the real call repeats the work and reports
+    them. None when this structure and these shapes
+    were warmed before in the process (the call on zeros would only take CPU from the run:
+    0.04 s of a 0.04 s run of 100 agents)."""
+    leaves, structure = jax.tree.flatten(closed)
+    key = (
+        structure,
+        tuple((np.shape(a), str(getattr(a, "dtype", type(a).__name__))) for a in leaves),
+        n_times,
+        tuple((a.shape, a.dtype) for a in y),
+    )
+    if key in _warmed:
+        return None
+    _warmed.add(key)
     ts = jnp.zeros(n_times)
     states = tuple(jnp.zeros((n_times,) + a.shape, a.dtype) for a in y)
     warmup = Background(
@@ -57,17 +73,13 @@ class SimulationResult:
     x0: np.ndarray
     xi0: np.ndarray
     diverged: dict[str, Any] | None = None
-    # the compilation of to_xarray's signals, if one was started during the run
-    warmup: Background | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def complete(self) -> bool:
         return self.status == DONE
 
     @classmethod
-    def from_loop(
-        cls, *, network, closed, state, status, gammas, x0, xi0, wall_time, solver, warmup=None
-    ):
+    def from_loop(cls, *, network, closed, state, status, gammas, x0, xi0, wall_time, solver):
         upto = int(state.saved_upto)
         states = tuple(np.asarray(a)[:upto] for a in state.saved)
         ts = np.asarray(state.ts)[:upto]
@@ -118,7 +130,6 @@ class SimulationResult:
             x0=x0,
             xi0=xi0,
             diverged=diverged,
-            warmup=warmup,
         )
 
     # -- agent-ordered views ------------------------------------------------------------
@@ -154,8 +165,6 @@ class SimulationResult:
         import xarray as xr
 
         n, m, T = self.network.n, self.network.m, self.ts.size
-        if self.warmup is not None:
-            self.warmup.join()
         sigs = _signals_on_grid(
             self.closed, jnp.asarray(self.ts), tuple(map(jnp.asarray, self.states))
         )

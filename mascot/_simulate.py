@@ -172,16 +172,16 @@ def simulate(
     )
     t_end, per_round = jnp.asarray(t1), FIRST_ROUND_STEPS
     other = compile_other_kind(closed, solver, state, t_end)
-    warmup = None
+    warmup, warmed = None, False
     while bool(unfinished(state, t_end)):
         started = time.perf_counter()
         kind = None if solver.implicit is solver else KINDS[int(state.stiff)]
         if other is not None and kind == other.kind:
             other.join()
         state = _advance(closed, solver, state, t_end, state.steps + per_round, kind)
-        if warmup is None and (other is None or not other.is_alive()):
+        if not warmed and (other is None or not other.is_alive()):
             # the loops are compiled: the dataset's signals compile on a free core as it runs
-            warmup = warm_signals(closed, grid.size, y0j)
+            warmup, warmed = warm_signals(closed, grid.size, y0j), True
         jax.block_until_ready(state.t)
         per_round = next_round(per_round, time.perf_counter() - started)
         if progress is not None:
@@ -189,6 +189,8 @@ def simulate(
     if other is not None:
         other.join()
     wall = time.perf_counter() - start
+    if warmup is not None:  # work of this call: nothing is left running after it returns
+        warmup.join()
     status = int(state.status)
     if status == RUNNING:
         status = DONE
@@ -202,7 +204,6 @@ def simulate(
         xi0=xi0_used,
         wall_time=wall,
         solver=solver,
-        warmup=warmup,
     )
     if status != DONE and throw:
         err = DivergenceError(result.message)

@@ -4,6 +4,7 @@ Rosenbrock runs, validation, and the ensemble's use of the implicit method alone
 
 import functools
 import math
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -12,7 +13,7 @@ import pytest
 from helpers import sine_ring_network as ring_network
 
 import mascot
-from mascot import _compile
+from mascot import _compile, _result, _simulate
 from mascot._compile import compiled_advance
 from mascot._errors import MascotError
 from mascot._simulate import initial_values
@@ -175,6 +176,28 @@ def test_a_failure_compiling_the_second_loop_reaches_the_caller(monkeypatch):
     with pytest.raises(RuntimeError, match="implicit loop failed"):
         mascot.simulate(ring_network(), 1.0, X0, solver=mascot.AutoSwitch(stiff=ROSENBROCK))
     assert _compile._waiting == []
+
+
+def test_simulate_leaves_no_thread_running_and_warms_the_signals_once(monkeypatch):
+    """The second loop's compilation and the dataset's signals compile on threads during a
+    run; both are done when ``simulate`` returns, and a second run of the same structure and
+    shapes does not warm the signals again."""
+    started = []
+    real = _result.warm_signals
+
+    def counting(*args):
+        warmup = real(*args)
+        started.append(warmup is not None)
+        return warmup
+
+    monkeypatch.setattr(_simulate, "warm_signals", counting)
+    ts = np.linspace(0.0, 1.0, 17)  # a grid of its own: no other test warmed these shapes
+    solver, net = mascot.AutoSwitch(stiff=ROSENBROCK), ring_network()
+    first = mascot.simulate(net, 1.0, X0, ts=ts, solver=solver)
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("mascot-compile")]
+    second = mascot.simulate(net, 1.0, X0 * 0.5, ts=ts, solver=solver)
+    assert started == [True, False]
+    assert first.to_xarray()["u"].shape == second.to_xarray()["u"].shape == (17, 3)
 
 
 @pytest.mark.parametrize(
