@@ -32,9 +32,8 @@ def warm_signals(closed: ClosedLoop, n_times: int, y: tuple[jax.Array, ...]) -> 
     ``n_times`` output times and states shaped like ``y``, by a call on zeros on a thread
     (while the run goes on: about 0.6 s for the paper's cases; :func:`simulate` joins it
     before it returns). Its errors are dropped: the real call repeats the work and reports
-    them. None when this structure and these shapes
-    were warmed before in the process (the call on zeros would only take CPU from the run:
-    0.04 s of a 0.04 s run of 100 agents)."""
+    them. None when this structure and these shapes were warmed before in the process (the
+    call on zeros would only take CPU from the run: 0.04 s of a 0.04 s run of 100 agents)."""
     leaves, structure = jax.tree.flatten(closed)
     key = (
         structure,

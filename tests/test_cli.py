@@ -12,10 +12,6 @@ from mascot._cli import main
 from mascot._scenario._check import check_scenario
 
 
-def mascot_check_text(path) -> str:
-    return check_scenario(path).text
-
-
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro") / "results"
@@ -155,5 +151,5 @@ def test_the_command_exits_with_its_code_and_its_whole_output(tmp_path):
         text=True,
         timeout=120,
     )
-    report = mascot_check_text(scenario)
+    report = check_scenario(scenario).text
     assert proc.returncode == 0 and proc.stdout == report and len(report) > 200
