@@ -1,4 +1,4 @@
-"""``mascot ensemble``: many members of one scenario file in one compiled call."""
+"""``mascot ensemble``: many members of one scenario file, in vectorised batches on every core."""
 
 from __future__ import annotations
 
@@ -34,12 +34,14 @@ def _summary_line(summary: dict[str, Any]) -> str:
 
 
 def cmd_ensemble(args, progress_cls, console) -> int:
+    from . import _xla
     from ._ensemble import simulate_ensemble
     from ._io import check_output_dir, write_results
     from ._plot import plot_ensemble_spread
     from ._scenario._members import scenario_members
     from ._version import __version__
 
+    _xla.use_every_core()  # before anything starts JAX's backends: one worker per core
     out = Path(args.out)
     check_output_dir(out, force=args.force)
     scenario, x0s, xi0s = scenario_members(args.scenario, members=args.members, seed=args.seed)

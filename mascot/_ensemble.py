@@ -1,10 +1,11 @@
-"""Batched ensembles: one compiled call integrates ``B`` copies of a network that differ in their
-initial values (and in the root's ``gamma`` that follows from them) or in their agents'
-parameters, each member with its own adaptive step size (one loop over the batch, the members
-vectorised inside each iteration: ``_solver._loop.advance_members``)."""
+"""Batched ensembles: ``B`` copies of a network that differ in their initial values (and in
+the root's ``gamma`` that follows from them) or in their agents' parameters, each member with
+its own adaptive step size, integrated in vectorised batches (``_solver._loop.advance_members``)
+that worker threads refill from the waiting members (``_ensemble_pool``)."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 
@@ -14,70 +15,18 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
+from ._ensemble_pool import Pool, client_threads, run_pool
 from ._ensemble_result import EnsembleResult
 from ._errors import MascotError
 from ._network import ClosedLoop, Network, _stack
 from ._result import SimulationResult
-from ._simulate import FIRST_ROUND_STEPS, checked_solver, initial_values, next_round, output_grid
+from ._simulate import checked_solver, initial_values, output_grid
 from ._solver._base import DONE, RUNNING, AbstractSolver
-from ._solver._loop import advance_members, unfinished
+from ._solver._loop import KINDS
 from ._solver._state import initial_state
 
-# Batches of fewer members are not made smaller when members finish.
-COMPACT_MIN = 32
-
-
-@eqx.filter_jit
-def _advance_all(closed, solver, groups, state, t_end, step_limit):
-    """Advance every member towards ``t_end`` until its step count reaches ``step_limit`` (one
-    per member); members that stopped stay where they are."""
-    return advance_members(closed, solver, groups, state, t_end, step_limit)
-
-
-def _rounds(base: ClosedLoop, solver, groups, state, t1: float, progress):
-    """Advance all members to ``t1`` in rounds of steps (see :func:`simulate_ensemble`).
-
-    Once at most half of the batch is still running, the running members are moved into a
-    smaller batch (a power of two, topped up with finished members, which stay put): the
-    vectorised loop costs about the same for a finished member as for a running one. Each new
-    batch size compiles the loop once more."""
-    t_end = jnp.asarray(t1)
-    everyone = np.arange(jax.tree.leaves(state)[0].shape[0])
-    active = everyone  # the members in the working batch
-    work_state, work_groups = state, groups
-    per_round = FIRST_ROUND_STEPS
-    while True:
-        running = np.asarray(unfinished(work_state, t_end))
-        if progress is not None:
-            t_now = np.asarray(work_state.t)
-            progress(float(t_now[running].min()) if running.any() else t1, t1)
-        if not running.any():
-            break
-        size = active.size
-        if size >= COMPACT_MIN and running.sum() <= size // 2:
-            state = _put(state, active, work_state)
-            keep = active[running]
-            done = np.setdiff1d(everyone, keep)
-            new_size = max(1 << int(np.ceil(np.log2(keep.size))), 1)
-            active = np.concatenate([keep, done[: new_size - keep.size]])
-            work_state = _take(state, active)
-            work_groups = _take(groups, active)
-        started = time.perf_counter()
-        limit = work_state.steps + per_round
-        work_state = _advance_all(base, solver, work_groups, work_state, t_end, limit)
-        jax.block_until_ready(work_state.t)
-        per_round = next_round(per_round, time.perf_counter() - started)
-    return _put(state, active, work_state)
-
-
-def _take(tree, idx: np.ndarray):
-    return jax.tree.map(lambda a: a[idx] if eqx.is_array(a) else a, tree)
-
-
-def _put(tree, idx: np.ndarray, part):
-    """``tree`` with the members ``idx`` replaced by ``part`` (members repeated in ``idx`` carry
-    identical values)."""
-    return jax.tree.map(lambda a, p: a.at[idx].set(p), tree, part)
+# members advanced together by one worker
+BATCH = 64
 
 
 def _networks(network: Network | Sequence[Network], members: int | None) -> list[Network]:
@@ -130,28 +79,40 @@ def simulate_ensemble(
     t0: float = 0.0,
     ts: ArrayLike | None = None,
     solver: AbstractSolver | None = None,
+    batch: int = BATCH,
+    workers: int | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> EnsembleResult:
-    """Simulate ``B`` members in one compiled, vectorised call.
+    """Simulate ``B`` members in vectorised batches, compiled once per batch size and kind.
 
     ``x0`` is ``(B, n, m)`` (or ``(n, m)`` shared by all members); ``xi0`` likewise (default
     ``x0``). ``network`` is one :class:`Network` (then ``members`` may be omitted, ``B`` comes
     from ``x0``) or ``B`` networks that share graph, order and design and differ in their
     agents' parameters. Every member has its own step size and its own success flag; a member
-    that diverges stops while the others go on. ``progress(t, t1)`` reports the slowest member.
+    that diverges stops while the others go on.
 
-    The members advance in rounds of a number of steps each, not of simulated time: rounds
-    that ended at common times would make every member wait for the slowest one over each
-    piece (up to twice as many iterations of the vectorised loop, measured). The progress
-    display is updated after each round.
+    ``workers`` threads (default: as many as the CPU client runs calls on at once, see
+    ``PJRT_NPROC`` in the README; mascot's default for a library process is 1 and the
+    ``mascot ensemble`` command uses every core) each advance a batch of up to ``batch``
+    members, vectorised, in rounds of a number of steps; between rounds a member that has
+    finished leaves the batch and a waiting member takes its place (``_ensemble_pool``). Rounds
+    of steps, not of simulated time: rounds that ended at common times would make every member
+    wait for the slowest one over each piece (up to twice as many iterations of the vectorised
+    loop, measured). ``progress(t, t1)`` reports the members' mean fraction of ``[t0, t1]``
+    done as a time, a few times a second.
 
-    ``solver`` (default :class:`RosenbrockW`): an :class:`AutoSwitch` is replaced by its
-    ``stiff`` solver, since under ``vmap`` both branches of the switch would be computed at
-    every step.
+    ``solver`` (default :class:`AutoSwitch`, as for :func:`simulate`): each batch takes steps
+    of one kind, since under ``vmap`` both branches of the switch would be computed at every
+    step; a member that switches waits for a batch of the other kind, and a worker changes
+    the kind of its batch where members wait for the other kind (``_ensemble_pool``).
     """
     jax.config.update("jax_enable_x64", True)
-    # under vmap both branches of a switching solver would run at every step
-    solver = checked_solver(solver).implicit
+    for name, value in (("batch", batch), ("workers", workers)):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or value < 1
+        ):
+            raise MascotError(f"{name} must be an integer >= 1, got {value!r}")
+    solver = checked_solver(solver)
     x0_arr = np.asarray(x0, dtype=float)
     if members is None and isinstance(network, Network):
         if x0_arr.ndim != 3:
@@ -187,9 +148,16 @@ def simulate_ensemble(
     base = closed_by_net[id(nets[0])]
     batched_groups = _stack(groups)
     start = time.perf_counter()
-    one = [initial_state(base.layouts, t0, y, jnp.asarray(grid)) for y in states]
+    stiff = solver.implicit is solver
+    one = [initial_state(base.layouts, t0, y, jnp.asarray(grid), stiff=stiff) for y in states]
     state = _stack(one)
-    state = _rounds(base, solver, batched_groups, state, t1, progress)
+    workers = min(workers or client_threads(), B)
+    # a switching solver: the members start with explicit steps
+    kinds = (None,) if solver.implicit is solver else KINDS
+    slots = min(batch, math.ceil(B / workers))
+    pool = Pool(state, batched_groups, t0, t1, kinds)
+    run_pool(base, solver, pool, slots=slots, workers=workers, progress=progress)
+    state = pool.final_state()
     wall = time.perf_counter() - start
     results = []
     for b in range(B):

@@ -92,4 +92,21 @@ def configure() -> list[str]:
         if not any(alias in os.environ for alias in _ENV_ALIASES.get(name, (name,))):
             os.environ[name] = value
             added.append(f"{name}={value}")
+            _DEFAULTED.add(name)
     return added
+
+
+_DEFAULTED: set[str] = set()  # the ENV_DEFAULTS that configure() set (not the user)
+
+
+def use_every_core() -> bool:
+    """Let the CPU client run calls on every core, for a process that runs an ensemble (its
+    workers run at once only on a client with a thread for each): undo the one-thread
+    default where :func:`configure` set it and no backend has started yet. Returns whether it
+    did."""
+    if "PJRT_NPROC" not in _DEFAULTED or _backends_started():
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    os.environ["PJRT_NPROC"] = str(cores or 1)
+    _DEFAULTED.discard("PJRT_NPROC")
+    return True

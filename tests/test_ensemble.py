@@ -58,24 +58,116 @@ def test_every_member_is_the_single_run_of_its_initial_values(ensemble):
         np.testing.assert_allclose(member.peak_u, single.peak_u, rtol=1e-8)
 
 
-def test_members_that_finish_early_leave_the_batch(monkeypatch):
-    # 4 members, two of them near consensus from the start (few steps): once those two are
-    # done the other two go on in a batch of 2, and every member is still its single run
-    import mascot._ensemble as ens_mod
+def recorded_batches(monkeypatch, compact_min=None):
+    """Record the size of every batch the workers advance (rounds of 4 steps)."""
+    import mascot._ensemble_pool as pool_mod
 
-    moved = []
-    take = ens_mod._take
-    monkeypatch.setattr(ens_mod, "COMPACT_MIN", 4)
-    monkeypatch.setattr(ens_mod, "FIRST_ROUND_STEPS", 4)
-    monkeypatch.setattr(ens_mod, "_take", lambda tree, idx: moved.append(idx) or take(tree, idx))
-    x0 = np.concatenate([X0[:2] * 1e-3, X0[:2] * 2.0])
-    ens = mascot.simulate_ensemble(network(), 6.0, x0, ts=TS, solver=SOLVER)
-    assert moved and {len(idx) for idx in moved} == {2}
-    assert sorted(moved[0].tolist()) == [2, 3]
-    for b in range(4):
+    sizes = []
+    advance = pool_mod._advance_all
+
+    def recording(closed, solver, groups, state, *args):
+        sizes.append(int(state.t.shape[0]))
+        return advance(closed, solver, groups, state, *args)
+
+    monkeypatch.setattr(pool_mod, "FIRST_ROUND_STEPS", 4)
+    monkeypatch.setattr(pool_mod, "_advance_all", recording)
+    if compact_min is not None:
+        monkeypatch.setattr(pool_mod, "COMPACT_MIN", compact_min)
+    return sizes
+
+
+def assert_single_runs(ens, x0):
+    for b in range(len(x0)):
         single = mascot.simulate(network(), 6.0, x0[b], ts=TS, solver=SOLVER)
         np.testing.assert_allclose(ens.members[b].x, single.x, rtol=0, atol=1e-9)
         assert ens.members[b].stats["steps"] == single.stats["steps"]
+
+
+def test_a_finished_member_leaves_its_slot_to_a_waiting_one(monkeypatch):
+    # 4 members in a batch of 2: the first two start near consensus (few steps) and hand their
+    # slots to members 3 and 4, which start later and still each give their single run
+    sizes = recorded_batches(monkeypatch)
+    x0 = np.concatenate([X0[:2] * 1e-3, X0[:2] * 2.0])
+    ens = mascot.simulate_ensemble(network(), 6.0, x0, ts=TS, solver=SOLVER, batch=2, workers=1)
+    assert set(sizes) == {2}
+    # the slow members are not in the first rounds, so the batch ran more rounds than it would
+    # have with all four from the start; every member is complete
+    assert ens.complete.all()
+    assert_single_runs(ens, x0)
+
+
+def test_once_the_queue_is_empty_the_running_members_go_on_in_a_smaller_batch(monkeypatch):
+    sizes = recorded_batches(monkeypatch, compact_min=8)
+    x0 = np.concatenate([np.tile(X0[:2] * 1e-3, (3, 1, 1)), X0[:2] * 2.0])  # 6 quick, 2 slow
+    ens = mascot.simulate_ensemble(network(), 6.0, x0, ts=TS, solver=SOLVER, batch=8, workers=1)
+    assert sizes[0] == 8 and sizes[-1] == 2 and set(sizes) == {8, 2}
+    assert_single_runs(ens, x0)
+
+
+def test_two_workers_give_every_member_its_single_run(monkeypatch):
+    seen = []
+    sizes = recorded_batches(monkeypatch)
+    ens = mascot.simulate_ensemble(
+        network(),
+        6.0,
+        X0,
+        ts=TS,
+        solver=SOLVER,
+        workers=2,
+        progress=lambda t, t1: seen.append((t, t1)),
+    )
+    # 3 members on 2 workers: batches of 2, the second topped up with a member that does not run
+    assert set(sizes) == {2}
+    assert_single_runs(ens, X0)
+    times = [t for t, _ in seen]
+    assert times[0] == 0.0 and times[-1] == pytest.approx(6.0) and times == sorted(times)
+
+
+def test_switching_members_move_between_batches_of_each_kind(monkeypatch):
+    # AutoSwitch: batches take explicit or implicit steps; members that switch move between
+    # them (and workers change kind) and each member is still its single run
+    kinds = []
+    import mascot._ensemble_pool as pool_mod
+
+    advance = pool_mod._advance_all
+
+    def recording(closed, solver, groups, state, t_end, limit, kind):
+        kinds.append(kind)
+        return advance(closed, solver, groups, state, t_end, limit, kind)
+
+    monkeypatch.setattr(pool_mod, "FIRST_ROUND_STEPS", 4)
+    monkeypatch.setattr(pool_mod, "_advance_all", recording)
+    solver = mascot.AutoSwitch(stiff=SOLVER)
+    x0 = np.concatenate([X0, X0 * 2.0])
+    ens = mascot.simulate_ensemble(network(), 6.0, x0, ts=TS, solver=solver, batch=2, workers=2)
+    assert set(kinds) == {"explicit", "implicit"}
+    assert ens.complete.all()
+    assert max(r.stats["switches"] for r in ens.members) >= 1
+    for b in range(len(x0)):
+        single = mascot.simulate(network(), 6.0, x0[b], ts=TS, solver=solver)
+        np.testing.assert_allclose(ens.members[b].x, single.x, rtol=0, atol=1e-9)
+        assert ens.members[b].stats["steps"] == single.stats["steps"]
+        assert ens.members[b].stats["switches"] == single.stats["switches"]
+
+
+def test_a_workers_error_is_raised_and_stops_the_others(monkeypatch):
+    import threading
+
+    import mascot._ensemble_pool as pool_mod
+
+    calls = []
+
+    def failing(*args):
+        calls.append(threading.current_thread().name)
+        if len(calls) == 3:
+            raise RuntimeError("boom in round 3")
+        return pool_mod.advance_members(*args)
+
+    monkeypatch.setattr(pool_mod, "FIRST_ROUND_STEPS", 4)
+    monkeypatch.setattr(pool_mod, "_advance_all", failing)
+    with pytest.raises(RuntimeError, match="boom in round 3"):
+        mascot.simulate_ensemble(network(), 6.0, X0, ts=TS, solver=SOLVER, batch=1, workers=2)
+    assert not [t for t in threading.enumerate() if t.name.startswith("mascot-ensemble")]
 
 
 def test_members_differing_in_parameters():
@@ -127,6 +219,12 @@ def test_summary_and_dataset_agree_with_the_members(ensemble):
 
 
 def test_bad_ensemble_input_is_named():
+    for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True)):
+        with pytest.raises(mascot.MascotError, match=f"{name} must be an integer >= 1, got {bad}"):
+            mascot.simulate_ensemble(network(), 1.0, X0, **{name: bad})
+    for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True)):
+        with pytest.raises(mascot.MascotError, match=f"{name} must be an integer >= 1, got {bad}"):
+            mascot.simulate_ensemble(network(), 1.0, X0, **{name: bad})
     with pytest.raises(mascot.MascotError, match=r"x0 must have shape \(3, 3, 1\)"):
         mascot.simulate_ensemble(network(), 1.0, np.zeros((3, 2, 1)), members=3)
     with pytest.raises(mascot.MascotError, match="member 2"):

@@ -266,15 +266,17 @@ def test_tolerances_and_label_come_from_the_stiff_solver():
     assert mascot.AutoSwitch(explicit="DOPRI5").label.startswith("AutoSwitch(DOPRI5, ")
 
 
-def test_ensemble_integrates_with_the_stiff_solver_alone():
-    net = ring_network()
+def test_ensemble_members_switch_as_their_single_runs_do():
+    # an ensemble with AutoSwitch takes both kinds of steps (in batches of one kind each),
+    # and every member takes the steps of its single run
+    net, auto = ring_network(), mascot.AutoSwitch(stiff=ROSENBROCK)
     x0 = np.stack([X0, -X0])
-    a = mascot.simulate_ensemble(net, 1.0, x0, solver=mascot.AutoSwitch(stiff=ROSENBROCK))
-    b = mascot.simulate_ensemble(net, 1.0, x0, solver=ROSENBROCK)
-    for ra, rb in zip(a.members, b.members, strict=True):
-        assert ra.stats["explicit_steps"] == 0
-        assert ra.stats["steps"] == rb.stats["steps"]
-        np.testing.assert_array_equal(ra.x, rb.x)
+    ens = mascot.simulate_ensemble(net, 1.0, x0, solver=auto)
+    for member, x in zip(ens.members, x0, strict=True):
+        single = mascot.simulate(net, 1.0, x, solver=auto)
+        assert member.stats["explicit_steps"] == single.stats["explicit_steps"] > 0
+        assert member.stats["steps"] == single.stats["steps"]
+        np.testing.assert_allclose(member.x, single.x, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("tab", [DOPRI5, DOP853], ids=lambda t: t.name)

@@ -23,6 +23,7 @@ def fresh(monkeypatch):
     monkeypatch.delenv("MASCOT_XLA_DEFAULTS", raising=False)
     for name in ("PJRT_NPROC", "NPROC"):
         monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(_xla, "_DEFAULTED", set())
     return monkeypatch
 
 
@@ -38,6 +39,23 @@ def test_a_user_thread_count_wins(fresh, name):
     assert _xla.configure() == [f"{FLAG}=false", f"{YNN}="]
     assert os.environ[name] == "4"
     assert name == "PJRT_NPROC" or "PJRT_NPROC" not in os.environ
+
+
+def test_an_ensemble_process_takes_every_core_unless_the_user_chose(fresh):
+    cores = len(os.sched_getaffinity(0))
+    _xla.configure()
+    assert _xla.use_every_core() and os.environ["PJRT_NPROC"] == str(cores)
+    assert not _xla.use_every_core()  # once
+    fresh.setattr(_xla, "_DEFAULTED", set())
+    fresh.setenv("PJRT_NPROC", "1")  # the user's own choice
+    _xla.configure()
+    assert not _xla.use_every_core() and os.environ["PJRT_NPROC"] == "1"
+
+
+def test_too_late_for_every_core_once_a_backend_runs(fresh):
+    _xla.configure()
+    fresh.setattr(_xla, "_backends_started", lambda: True)
+    assert not _xla.use_every_core() and os.environ["PJRT_NPROC"] == "1"
 
 
 def test_other_user_flags_are_kept(fresh):

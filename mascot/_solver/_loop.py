@@ -208,7 +208,15 @@ def advance(
     return jax.lax.while_loop(cond, body, state)
 
 
-def advance_members(problem, solver: AbstractSolver, groups, state: LoopState, t_end, step_limit):
+def advance_members(
+    problem,
+    solver: AbstractSolver,
+    groups,
+    state: LoopState,
+    t_end,
+    step_limit,
+    kind: str | None = None,
+):
     """:func:`advance` for a batch of members that differ in their agents' parameters
     (``groups``, the batched ``problem.groups``) and initial values: every leaf of ``state``
     and ``groups`` has a leading member axis, ``step_limit`` holds one limit per member.
@@ -218,19 +226,24 @@ def advance_members(problem, solver: AbstractSolver, groups, state: LoopState, t
     a vectorised ``while_loop`` would select every member's whole state, the output buffer
     included, at every iteration. Here a member that is done keeps its state by a select of
     the small part, and the outputs are written by :func:`fill_members`."""
+    if kind not in (None, *KINDS):
+        raise ValueError(f"kind must be None, 'explicit' or 'implicit', got {kind!r}")
+    if solver.implicit is solver:
+        kind = None  # one kind of step only
     implicit = solver.implicit
 
     def member(g):
         return eqx.tree_at(lambda c: c.groups, problem, g)
 
     def one_refresh(g, st):
-        return evaluate(member(g), implicit, st, t_end)
+        return evaluate(member(g), implicit, st, t_end, jacobian=kind != "explicit")
 
     def one_step(g, st):
-        return stepper(member(g), solver, t_end)(st)
+        return stepper(member(g), solver, t_end, kind)(st)
 
     def going(st: LoopState):
-        return unfinished(st, t_end) & (st.steps < step_limit)
+        go = unfinished(st, t_end) & (st.steps < step_limit)
+        return go if kind is None else go & (st.stiff == (kind == "implicit"))
 
     def body(st: LoopState):
         go = going(st)
