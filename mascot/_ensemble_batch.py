@@ -1,7 +1,7 @@
 """A worker's batch of ensemble members, kept as NumPy arrays between rounds.
 
 Taking and putting rows of varying counts as JAX operations would compile each new shape (a
-few hundred milliseconds a round, measured: 150 s of a 1,000-member run); NumPy does it in
+few hundred milliseconds a round, measured: 148 s of a 256-member run); NumPy does it in
 place, and the compiled loop takes the arrays as they are."""
 
 from __future__ import annotations
