@@ -36,8 +36,10 @@ from ._simulate import FIRST_ROUND_STEPS, MAX_ROUND_STEPS
 from ._solver._base import DONE
 from ._solver._loop import KINDS, advance_members, unfinished
 
-# A batch of fewer members is not made smaller; a smaller one has a quarter of the size.
-COMPACT_MIN = 16
+# A batch of fewer members is not made smaller; a smaller one has a quarter of the size
+# (64 -> 16; a further size of 4 cost more compilation than it saved: 1,000 members 173 s
+# instead of 168 s).
+COMPACT_MIN = 32
 # How often the progress display is updated while the workers run, in seconds.
 PROGRESS_SECONDS = 0.25
 # A worker's rounds last from ROUND_SECONDS to twice that.
