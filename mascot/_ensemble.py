@@ -108,7 +108,7 @@ def simulate_ensemble(
     """
     jax.config.update("jax_enable_x64", True)
     for name, value in (("batch", batch), ("workers", workers)):
-        if value is not None and (
+        if (name == "batch" or value is not None) and (
             isinstance(value, bool) or not isinstance(value, int) or value < 1
         ):
             raise MascotError(f"{name} must be an integer >= 1, got {value!r}")

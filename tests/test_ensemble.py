@@ -219,10 +219,10 @@ def test_summary_and_dataset_agree_with_the_members(ensemble):
 
 
 def test_bad_ensemble_input_is_named():
-    for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True)):
+    for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True), ("batch", None)):
         with pytest.raises(mascot.MascotError, match=f"{name} must be an integer >= 1, got {bad}"):
             mascot.simulate_ensemble(network(), 1.0, X0, **{name: bad})
-    for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True)):
+    for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True), ("batch", None)):
         with pytest.raises(mascot.MascotError, match=f"{name} must be an integer >= 1, got {bad}"):
             mascot.simulate_ensemble(network(), 1.0, X0, **{name: bad})
     with pytest.raises(mascot.MascotError, match=r"x0 must have shape \(3, 3, 1\)"):

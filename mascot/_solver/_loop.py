@@ -168,6 +168,13 @@ def stepper(problem, solver: AbstractSolver, t_end, kind: str | None = None):
     return step
 
 
+def _kind(solver: AbstractSolver, kind: str | None) -> str | None:
+    """``kind`` checked; None for a solver with one kind of step only."""
+    if kind not in (None, *KINDS):
+        raise ValueError(f"kind must be None, 'explicit' or 'implicit', got {kind!r}")
+    return None if solver.implicit is solver else kind
+
+
 def advance(
     problem,
     solver: AbstractSolver,
@@ -189,10 +196,7 @@ def advance(
     ``y`` is a tuple of ``(n_g, W_g)`` arrays and ``jac`` the matching ``(n_g, W_g, W_g)`` blocks.
     ``solver`` is a :class:`RosenbrockW` or an :class:`AutoSwitch` around one.
     """
-    if kind not in (None, *KINDS):
-        raise ValueError(f"kind must be None, 'explicit' or 'implicit', got {kind!r}")
-    if solver.implicit is solver:
-        kind = None  # one kind of step only
+    kind = _kind(solver, kind)
     step = stepper(problem, solver, t_end, kind)
     implicit = solver.implicit
 
@@ -225,11 +229,9 @@ def advance_members(
     iteration (``jax.vmap`` of the refresh and the step) rather than around a loop per member:
     a vectorised ``while_loop`` would select every member's whole state, the output buffer
     included, at every iteration. Here a member that is done keeps its state by a select of
-    the small part, and the outputs are written by :func:`fill_members`."""
-    if kind not in (None, *KINDS):
-        raise ValueError(f"kind must be None, 'explicit' or 'implicit', got {kind!r}")
-    if solver.implicit is solver:
-        kind = None  # one kind of step only
+    the small part, and the outputs are written by :func:`fill_members`. ``kind`` as for
+    :func:`advance`: a member stops where its loop switches to the other kind."""
+    kind = _kind(solver, kind)
     implicit = solver.implicit
 
     def member(g):
