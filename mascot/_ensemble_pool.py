@@ -291,12 +291,17 @@ def run_pool(
         )
         for i in range(workers)
     ]
+
+    def report() -> None:
+        if progress is not None:
+            progress(t0 + pool.fraction() * (t1 - t0), t1)
+
+    report()  # t0: nothing has run yet
     try:
         for th in threads:
             th.start()
         while any(th.is_alive() for th in threads):
-            if progress is not None:
-                progress(t0 + pool.fraction() * (t1 - t0), t1)
+            report()
             for th in threads:
                 th.join(PROGRESS_SECONDS / len(threads))
     except BaseException:
@@ -306,8 +311,7 @@ def run_pool(
         raise
     if errors:
         raise errors[0]
-    if progress is not None:
-        progress(t0 + pool.fraction() * (t1 - t0), t1)
+    report()
 
 
 __all__ = ["Pool", "client_threads", "run_pool"]
