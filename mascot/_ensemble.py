@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
-from ._ensemble_pool import Pool, client_threads, run_pool
+from ._ensemble_pool import Pool, run_pool
 from ._ensemble_result import EnsembleResult
 from ._errors import MascotError
 from ._network import ClosedLoop, Network, _stack
@@ -24,6 +24,7 @@ from ._simulate import checked_solver, initial_values, output_grid
 from ._solver._base import DONE, RUNNING, AbstractSolver
 from ._solver._loop import KINDS
 from ._solver._state import initial_state
+from ._xla import client_threads
 
 # members advanced together by one worker
 BATCH = 64

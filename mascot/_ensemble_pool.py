@@ -19,7 +19,6 @@ the CPU client has a thread for each (``PJRT_NPROC``)."""
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from collections import deque
@@ -51,16 +50,6 @@ def _advance_all(closed, solver, groups, state, t_end, step_limit, kind):
     """Advance every member towards ``t_end`` until its step count reaches ``step_limit`` (one
     per member), with steps of ``kind``; members that stopped stay where they are."""
     return advance_members(closed, solver, groups, state, t_end, step_limit, kind)
-
-
-def client_threads() -> int:
-    """The threads the CPU client runs compiled calls on: ``PJRT_NPROC`` (or ``NPROC``) where
-    set, else every core (JAX's default)."""
-    for name in ("PJRT_NPROC", "NPROC"):
-        value = os.environ.get(name, "").strip()
-        if value.isdigit() and int(value) > 0:
-            return int(value)
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 class Pool:
@@ -205,16 +194,16 @@ def work(base, solver, pool: Pool, t_end, slots: int, compiles) -> None:
     kind = pool.kinds[0]
     batch = Batch(*pool.filler(slots))
 
-    def advance(st, limit, kind):
+    def advance(b: Batch, limit, kind):
         if pool.compiled[kind].is_set():
-            return _advance_all(base, solver, batch.groups, st, t_end, limit, kind)
+            return _advance_all(base, solver, b.groups, b.state, t_end, limit, kind)
         with pool.compiling[kind]:  # one worker compiles a kind, the others wait for it
-            out = _advance_all(base, solver, batch.groups, st, t_end, limit, kind)
+            out = _advance_all(base, solver, b.groups, b.state, t_end, limit, kind)
             pool.compiled[kind].set()
             return out
 
     if compiles in pool.kinds:
-        advance(batch.state, batch.state.steps, compiles)
+        advance(batch, batch.state.steps, compiles)
     sizes = _sizes(slots)
     per_round = FIRST_ROUND_STEPS
     while not pool.stop.is_set():
@@ -249,7 +238,7 @@ def work(base, solver, pool: Pool, t_end, slots: int, compiles) -> None:
             pool.idle()
             continue
         started = time.perf_counter()
-        batch.state = host(advance(batch.state, batch.state.steps + per_round, kind))
+        batch.state = host(advance(batch, batch.state.steps + per_round, kind))
         t_now = np.asarray(batch.state.t)
         live = batch.members >= 0
         pool.report(batch.members[live], t_now[live])
@@ -314,4 +303,4 @@ def run_pool(
     report()
 
 
-__all__ = ["Pool", "client_threads", "run_pool"]
+__all__ = ["Pool", "run_pool"]

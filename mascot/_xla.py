@@ -106,7 +106,23 @@ def use_every_core() -> bool:
     did."""
     if "PJRT_NPROC" not in _DEFAULTED or _backends_started():
         return False
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    os.environ["PJRT_NPROC"] = str(cores or 1)
+    os.environ["PJRT_NPROC"] = str(cores())
     _DEFAULTED.discard("PJRT_NPROC")
     return True
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def client_threads() -> int:
+    """The threads the CPU client runs compiled calls on: ``PJRT_NPROC`` (or ``NPROC``) where
+    set, else every core (JAX's default)."""
+    for name in _ENV_ALIASES["PJRT_NPROC"]:
+        value = os.environ.get(name, "").strip()
+        if value.isdigit() and int(value) > 0:
+            return int(value)
+    return cores()

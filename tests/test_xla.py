@@ -52,6 +52,14 @@ def test_an_ensemble_process_takes_every_core_unless_the_user_chose(fresh):
     assert not _xla.use_every_core() and os.environ["PJRT_NPROC"] == "1"
 
 
+def test_client_threads_follow_the_thread_settings(fresh):
+    assert _xla.client_threads() == len(os.sched_getaffinity(0))  # JAX's default: every core
+    fresh.setenv("NPROC", "5")
+    assert _xla.client_threads() == 5
+    fresh.setenv("PJRT_NPROC", "3")
+    assert _xla.client_threads() == 3
+
+
 def test_too_late_for_every_core_once_a_backend_runs(fresh):
     _xla.configure()
     fresh.setattr(_xla, "_backends_started", lambda: True)
