@@ -5,10 +5,11 @@ An :class:`AutoSwitch` run uses two compiled loops, one of explicit and one of i
 (``_solver._loop.advance``, ``kind``). XLA compiles with the interpreter lock released, so
 :class:`CompileAhead` compiles the loop a run does not start with on a thread while the first
 one compiles and runs (Example 2, a new process: 8.5 -> 8.0 s; the compilation for order
-m = 4, with the larger blocks inverted by LAPACK, 33.1 -> 26.8 s). Tracing
-holds the lock: the thread traces first, and the caller waits for the start of its backend
-compilation (JAX's scalar event below) before it traces its own loop, so that the longer
-compilation, the implicit loop's, starts as early as it can.
+m = 4, with the larger blocks inverted by LAPACK, 33.1 -> 26.8 s). Tracing holds the lock:
+the thread waits for the start of the first loop's backend compilation (JAX's scalar event
+below) before it traces its own loop, so that the loop the run waits for compiles from the
+earliest moment (Example 2 starts with explicit steps, whose loop is the longer compilation:
+its compilation ended 1.3 s later when the implicit loop was traced first).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ LOOP_COMPILE = f"jit({advance.__name__})"
 _COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
 _waiting: list[threading.Event] = []
 _listening = False
+_quiet = threading.Event()  # no loop is being traced on a thread (see tracing_done)
+_quiet.set()
 
 
 def _on_scalar_event(event: str, value: float, **kwargs) -> None:
@@ -33,6 +36,8 @@ def _on_scalar_event(event: str, value: float, **kwargs) -> None:
     if event == _COMPILE_EVENT and kwargs.get("fun_name") == LOOP_COMPILE:
         for started in tuple(_waiting):
             started.set()
+        if isinstance(threading.current_thread(), CompileAhead):
+            _quiet.set()  # its tracing is over
 
 
 def loop_compile_started() -> threading.Event:
@@ -85,9 +90,9 @@ class Background(threading.Thread):
 
 class CompileAhead(Background):
     """Compile, by a call of the loop that takes no step, the loop of the ``kind`` of step a
-    switching run does not start with. ``start()`` returns once that compilation has begun
-    (or the call has ended: a program compiled before is not compiled again); :meth:`join`
-    re-raises what the call raised."""
+    switching run does not start with. The thread traces it once the first loop's backend
+    compilation has begun, or at :meth:`go` (a program compiled before is not compiled
+    again); :meth:`join` re-raises what the call raised."""
 
     def __init__(self, closed, solver, state, t_end, kind: str):
         super().__init__(
@@ -95,20 +100,32 @@ class CompileAhead(Background):
             lambda: compiled_advance(closed, solver, state, t_end, state.steps, kind),
         )
         self.kind = kind
-        self.started = loop_compile_started()
+        self.first = loop_compile_started()
+        _quiet.clear()
 
-    def start(self) -> None:
-        super().start()
-        self.started.wait()
-        forget(self.started)
+    def run(self) -> None:
+        self.first.wait()
+        forget(self.first)
+        super().run()
+
+    def go(self) -> None:
+        """The first loop is compiled (or was found compiled): trace now if not yet."""
+        self.first.set()
 
     def finished(self) -> None:
-        self.started.set()
+        _quiet.set()
+
+
+def tracing_done() -> threading.Event:
+    """Set while no :class:`CompileAhead` is waiting to trace or tracing its loop (work that
+    needs the interpreter lock, such as imports, should wait for it)."""
+    return _quiet
 
 
 def compile_other_kind(closed, solver, state, t_end) -> CompileAhead | None:
     """For a switching ``solver``, a started :class:`CompileAhead` of the loop of the kind of
-    step that ``state`` does not start with; None for a solver of one kind."""
+    step that ``state`` does not start with; None for a solver of one kind. Call its
+    :meth:`~CompileAhead.go` once the first call of the run's own loop has returned."""
     if solver.implicit is solver:
         return None
     ahead = CompileAhead(closed, solver, state, t_end, KINDS[1 - int(state.stiff)])

@@ -4,8 +4,8 @@ A cold ``mascot run`` or ``mascot reproduce`` spends seconds in XLA compiling th
 loop, with the interpreter lock released, and then about 0.9 s importing what writes the
 results (xarray, netCDF4, matplotlib). :class:`Preload` does those imports on a
 thread during that compilation. It waits for JAX's event at the start of the loop's backend
-compilation: importing during the tracing before it would slow the tracing down by as much as
-it saves.
+compilation, and for the second loop of a switching run to be traced (``_compile``): importing
+during a tracing would slow the tracing down by as much as it saves.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 import importlib
 import threading
 
-from ._compile import forget, loop_compile_started
+from ._compile import forget, loop_compile_started, tracing_done
 
 WRITER_MODULES = (
     "xarray",
@@ -34,6 +34,7 @@ class Preload:
 
     def __init__(self, modules: tuple[str, ...] = WRITER_MODULES):
         self.go = loop_compile_started()  # an older JAX reports no compilation: at join()
+        self.now = threading.Event()
         self.thread = threading.Thread(
             target=self._load, args=(modules,), name="mascot-preload", daemon=True
         )
@@ -41,6 +42,9 @@ class Preload:
 
     def _load(self, modules: tuple[str, ...]) -> None:
         self.go.wait()
+        quiet = tracing_done()
+        while not (self.now.is_set() or quiet.wait(0.02)):
+            pass
         for name in modules:
             try:
                 self._import(name)
@@ -49,6 +53,7 @@ class Preload:
 
     def join(self) -> None:
         """Start the imports if they have not started, and wait for them."""
+        self.now.set()
         self.go.set()
         forget(self.go)
         self.thread.join()

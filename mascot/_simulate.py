@@ -6,7 +6,6 @@ import time
 from collections.abc import Callable
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
@@ -16,8 +15,8 @@ from ._errors import DivergenceError, MascotError
 from ._network import ClosedLoop, Network
 from ._result import SimulationResult, warm_signals
 from ._solver._base import DONE, RUNNING, STATUS_TEXT, AbstractSolver
-from ._solver._loop import KINDS, unfinished
-from ._solver._state import initial_state
+from ._solver._loop import KINDS
+from ._solver._state import initial_state, unfinished_on_host
 from ._solver._switch import AutoSwitch
 
 
@@ -166,23 +165,26 @@ def simulate(
         network, x0, xi0=xi0, k0=k0, zeta0=zeta0, theta_hat0=theta_hat0
     )
     start = time.perf_counter()
-    y0j = tuple(jnp.asarray(a) for a in y0)
-    state = initial_state(
-        closed.layouts, t0, y0j, jnp.asarray(grid), stiff=solver.implicit is solver
-    )
-    t_end, per_round = jnp.asarray(t1), FIRST_ROUND_STEPS
+    # transfers, not JAX operations: each of those compiles a small program in a new process
+    y0j = jax.device_put(tuple(np.asarray(a, float) for a in y0))
+    state = initial_state(closed.layouts, t0, y0j, grid, stiff=solver.implicit is solver)
+    t_end, per_round = jax.device_put(np.asarray(t1, float)), FIRST_ROUND_STEPS
     other = compile_other_kind(closed, solver, state, t_end)
     warmup, warmed = None, False
-    while bool(unfinished(state, t_end)):
+    going, steps = True, 0  # t0 < t1 (output_grid): the first point is due
+    while going:
         started = time.perf_counter()
         kind = None if solver.implicit is solver else KINDS[int(state.stiff)]
         if other is not None and kind == other.kind:
             other.join()
-        state = _advance(closed, solver, state, t_end, state.steps + per_round, kind)
+        limit = np.asarray(steps + per_round, np.int64)
+        state = _advance(closed, solver, state, t_end, limit, kind)
+        if other is not None:
+            other.go()  # the run's first loop is compiled: the other one traces now
         if not warmed and (other is None or not other.is_alive()):
             # the loops are compiled: the dataset's signals compile on a free core as it runs
             warmup, warmed = warm_signals(closed, grid.size, y0j), True
-        jax.block_until_ready(state.t)
+        going, steps = unfinished_on_host(state, t1), int(state.steps)
         per_round = next_round(per_round, time.perf_counter() - started)
         if progress is not None:
             progress(float(state.t), t1)

@@ -51,3 +51,27 @@ def test_a_failed_import_does_not_stop_the_others(monkeypatch):
     pre = _preload.Preload(("missing", "json"))
     pre.join()
     assert names == ["json"]
+
+
+def test_imports_wait_for_the_second_loop_to_be_traced(imported):
+    """While the other kind's loop waits to be traced or is being traced on its thread (it
+    holds the interpreter lock), the imports wait, even after the first loop's compilation
+    has started; ``join`` does not wait for it."""
+    quiet = _compile.tracing_done()
+    quiet.clear()
+    try:
+        pre = _preload.Preload(("json",))
+        _compile._on_scalar_event(_compile._COMPILE_EVENT, 0.0, fun_name=_compile.LOOP_COMPILE)
+        assert pre.go.is_set()
+        pre.thread.join(0.2)
+        assert pre.thread.is_alive() and imported == []
+        quiet.set()
+        pre.thread.join(2.0)
+        assert imported == ["json"]
+        pre.join()
+        quiet.clear()
+        forced = _preload.Preload(("json",))
+        forced.join()  # returns although the tracing never ends
+        assert imported == ["json", "json"]
+    finally:
+        quiet.set()

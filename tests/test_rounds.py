@@ -1,6 +1,7 @@
 """A run advances in rounds of steps (for progress reports): cutting it there changes nothing,
 and a round stops exactly at its step limit."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -82,3 +83,30 @@ def test_round_lengths_double_while_rounds_are_short():
     assert sim.next_round(64, 0.01) == 128
     assert sim.next_round(64, 2 * sim.ROUND_SECONDS) == 64
     assert sim.next_round(sim.MAX_ROUND_STEPS, 0.0) == sim.MAX_ROUND_STEPS
+
+
+def test_the_initial_state_compiles_nothing():
+    """The initial loop state is built on the host and transferred: JAX operations would each
+    compile a small program in a new process (0.34 s of a cold run). Every leaf is a strongly
+    typed array of the types the loop returns."""
+    compiled = []
+
+    def listener(event, duration, **kwargs):
+        if event.endswith("backend_compile_duration"):
+            compiled.append(kwargs.get("fun_name"))
+
+    _, _, closed, y0 = sim.initial_values(network(), X0)
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        # shapes no other test used: a JAX operation would have to compile here
+        state = initial_state(closed.layouts, 0.25, y0, np.linspace(0.25, 1.0, 29), stiff=False)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert compiled == []
+    for leaf in jax.tree.leaves(state):
+        assert isinstance(leaf, jax.Array) and not leaf.weak_type
+        assert leaf.dtype in (jnp.float64, jnp.int64, jnp.bool_), leaf.dtype
+    assert float(state.t) == float(state.t_prev) == 0.25 and not bool(state.stiff)
+    assert state.saved[0].shape == (29,) + y0[0].shape and np.isnan(state.saved[0]).all()
+    assert state.jac[0].shape == y0[0].shape + y0[0].shape[-1:]
+    assert int(state.jac_age) == 10**9 and int(state.status) == 0 and float(state.h) == -1.0

@@ -181,7 +181,8 @@ def test_a_failure_compiling_the_second_loop_reaches_the_caller(monkeypatch):
 def test_simulate_leaves_no_thread_running_and_warms_the_signals_once(monkeypatch):
     """The second loop's compilation and the dataset's signals compile on threads during a
     run; both are done when ``simulate`` returns, and a second run of the same structure and
-    shapes does not warm the signals again."""
+    shapes does not warm the signals again. (The signals are warmed once the run's loops are
+    compiled: a one-kind solver makes that the first round, whatever the timing.)"""
     started = []
     real = _result.warm_signals
 
@@ -192,12 +193,37 @@ def test_simulate_leaves_no_thread_running_and_warms_the_signals_once(monkeypatc
 
     monkeypatch.setattr(_simulate, "warm_signals", counting)
     ts = np.linspace(0.0, 1.0, 17)  # a grid of its own: no other test warmed these shapes
-    solver, net = mascot.AutoSwitch(stiff=ROSENBROCK), ring_network()
-    first = mascot.simulate(net, 1.0, X0, ts=ts, solver=solver)
+    net = ring_network()
+    mascot.simulate(net, 1.0, X0, ts=ts, solver=mascot.AutoSwitch(stiff=ROSENBROCK))
     assert not [t.name for t in threading.enumerate() if t.name.startswith("mascot-compile")]
-    second = mascot.simulate(net, 1.0, X0 * 0.5, ts=ts, solver=solver)
+    started.clear()
+    ts = np.linspace(0.0, 1.0, 19)
+    first = mascot.simulate(net, 1.0, X0, ts=ts, solver=ROSENBROCK)
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("mascot-compile")]
+    second = mascot.simulate(net, 1.0, X0 * 0.5, ts=ts, solver=ROSENBROCK)
     assert started == [True, False]
-    assert first.to_xarray()["u"].shape == second.to_xarray()["u"].shape == (17, 3)
+    assert first.to_xarray()["u"].shape == second.to_xarray()["u"].shape == (19, 3)
+
+
+def test_the_second_loop_is_traced_once_the_first_compiles():
+    """A switching run's own loop is traced first, and the other kind's loop on its thread only
+    once the first one's backend compilation has begun (tracing holds the interpreter lock:
+    the loop the run waits for compiles from the earliest moment)."""
+    import jax.monitoring
+
+    traced = []
+
+    def listener(event, duration, **kwargs):
+        if event.endswith("jaxpr_trace_duration") and kwargs.get("fun_name") == "advance":
+            traced.append(threading.current_thread().name)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        ts = np.linspace(0.0, 0.5, 23)  # shapes of its own: both loops are traced anew
+        mascot.simulate(ring_network(), 0.5, X0, ts=ts, solver=mascot.AutoSwitch(stiff=ROSENBROCK))
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert traced == ["MainThread", "mascot-compile-implicit"]
 
 
 @pytest.mark.parametrize(
