@@ -11,7 +11,6 @@ from collections.abc import Callable, Sequence
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
@@ -23,7 +22,7 @@ from ._result import SimulationResult
 from ._simulate import checked_solver, initial_values, output_grid
 from ._solver._base import DONE, RUNNING, AbstractSolver
 from ._solver._loop import KINDS
-from ._solver._state import initial_state
+from ._solver._state import host_initial_state
 from ._xla import client_threads
 
 # members advanced together by one worker
@@ -137,21 +136,21 @@ def simulate_ensemble(
         except MascotError as err:
             raise MascotError(f"member {b + 1}: {err}") from None
         closed_by_net[id(net)] = closed
-        const_gamma = [jnp.asarray(gam[g.idx]) for g in closed.groups]
+        const_gamma = [np.asarray(gam[g.idx], float) for g in closed.groups]
         groups.append(
             eqx.tree_at(
                 lambda gs: tuple(g.const.gamma for g in gs), closed.groups, tuple(const_gamma)
             )
         )
-        states.append(tuple(jnp.asarray(a) for a in y0))
+        states.append(tuple(np.asarray(a, float) for a in y0))
         gammas.append(gam)
         xi0_used.append(xi_b)
     base = closed_by_net[id(nets[0])]
     batched_groups = _stack(groups)
     start = time.perf_counter()
     stiff = solver.implicit is solver
-    one = [initial_state(base.layouts, t0, y, jnp.asarray(grid), stiff=stiff) for y in states]
-    state = _stack(one)
+    one = [host_initial_state(base.layouts, t0, y, grid, stiff=stiff) for y in states]
+    state = jax.tree.map(lambda *rows: np.stack(rows), *one)
     workers = min(workers or client_threads(), B)
     # a switching solver: the members start with explicit steps
     kinds = (None,) if solver.implicit is solver else KINDS

@@ -72,8 +72,14 @@ def initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
 
     Every leaf is strongly typed, so that the state a round of steps returns has the same
     types as the initial one and one compilation serves the whole run. The leaves are built in
-    NumPy and transferred: built by JAX operations one by one, each new shape compiled a small
-    program (25 of them, 0.34 s of a cold run of Example 2)."""
+    NumPy (:func:`host_initial_state`) and transferred: built by JAX operations one by one,
+    each new shape compiled a small program (25 of them, 0.34 s of a cold run of Example 2)."""
+    return jax.device_put(host_initial_state(layouts, t0, y0, ts, stiff=stiff))
+
+
+def host_initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
+    """:func:`initial_state` with NumPy arrays for its leaves (an ensemble stacks its members'
+    states on the host)."""
     ts = np.asarray(ts)
     dtype = ts.dtype
     y0 = tuple(np.asarray(a) for a in y0)
@@ -126,7 +132,7 @@ def initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
             full(a.shape[:-1] + (lay.m,), 0.0) for a, lay in zip(y0, layouts, strict=True)
         ),
     )
-    return jax.device_put(state)
+    return state
 
 
 def where(pred, a, b):
