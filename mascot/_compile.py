@@ -5,11 +5,13 @@ An :class:`AutoSwitch` run uses two compiled loops, one of explicit and one of i
 (``_solver._loop.advance``, ``kind``). XLA compiles with the interpreter lock released, so
 :class:`CompileAhead` compiles the loop a run does not start with on a thread while the first
 one compiles and runs (Example 2, a new process: 8.5 -> 8.0 s; the compilation for order
-m = 4, with the larger blocks inverted by LAPACK, 33.1 -> 26.8 s). Tracing holds the lock:
-the thread waits for the start of the first loop's backend compilation (JAX's scalar event
-below) before it traces its own loop, so that the loop the run waits for compiles from the
-earliest moment (Example 2 starts with explicit steps, whose loop is the longer compilation:
-its compilation ended 1.3 s later when the implicit loop was traced first).
+m = 4, with the larger blocks inverted by LAPACK, 33.1 -> 26.8 s). Tracing holds the lock, so
+the two loops are traced one after the other, the one with the longer compilation first: the
+other waits for the start of its backend compilation (JAX's scalar event below). Runs start
+with explicit steps; up to order m = 2 the explicit loop, with its stages unrolled, is the
+longer compilation (Example 2, first call: 6.6 -> 6.3 s with it first), from m = 3 on the
+implicit one (the third-order network: 16.8 s cold with the explicit loop first, 15.9 s with
+the implicit one).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import threading
 import equinox as eqx
 import jax
 
-from ._solver._loop import KINDS, advance
+from ._solver._loop import KINDS, advance, explicit_unrolled
 
 compiled_advance = eqx.filter_jit(advance)
 # JAX's name of the compiled integration loop (``eqx.filter_jit(advance)``)
@@ -90,29 +92,39 @@ class Background(threading.Thread):
 
 class CompileAhead(Background):
     """Compile, by a call of the loop that takes no step, the loop of the ``kind`` of step a
-    switching run does not start with. The thread traces it once the first loop's backend
-    compilation has begun, or at :meth:`go` (a program compiled before is not compiled
-    again); :meth:`join` re-raises what the call raised."""
+    switching run does not start with. With ``lead`` the thread traces at once and
+    :meth:`start` returns once its backend compilation has begun (the caller traces its own
+    loop then); without, the thread traces once the caller's loop has begun to compile, or at
+    :meth:`go`. A program compiled before is not compiled again; :meth:`join` re-raises what
+    the call raised."""
 
-    def __init__(self, closed, solver, state, t_end, kind: str):
+    def __init__(self, closed, solver, state, t_end, kind: str, *, lead: bool = False):
         super().__init__(
             f"mascot-compile-{kind}",
             lambda: compiled_advance(closed, solver, state, t_end, state.steps, kind),
         )
-        self.kind = kind
-        self.first = loop_compile_started()
+        self.kind, self.lead = kind, lead
+        self.first = loop_compile_started()  # lead: this thread's compilation, else the caller's
         _quiet.clear()
 
+    def start(self) -> None:
+        super().start()
+        if self.lead:
+            self.first.wait()
+            forget(self.first)
+
     def run(self) -> None:
-        self.first.wait()
-        forget(self.first)
+        if not self.lead:
+            self.first.wait()
+            forget(self.first)
         super().run()
 
     def go(self) -> None:
-        """The first loop is compiled (or was found compiled): trace now if not yet."""
+        """The caller's loop is compiled (or was found compiled): trace now if not yet."""
         self.first.set()
 
     def finished(self) -> None:
+        self.first.set()
         _quiet.set()
 
 
@@ -128,6 +140,11 @@ def compile_other_kind(closed, solver, state, t_end) -> CompileAhead | None:
     :meth:`~CompileAhead.go` once the first call of the run's own loop has returned."""
     if solver.implicit is solver:
         return None
-    ahead = CompileAhead(closed, solver, state, t_end, KINDS[1 - int(state.stiff)])
+    kind = KINDS[1 - int(state.stiff)]
+    # the loop with the longer compilation is traced first
+    explicit_longer = explicit_unrolled(solver, closed.layouts)
+    ahead = CompileAhead(
+        closed, solver, state, t_end, kind, lead=explicit_longer == (kind == "explicit")
+    )
     ahead.start()
     return ahead

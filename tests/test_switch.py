@@ -205,12 +205,19 @@ def test_simulate_leaves_no_thread_running_and_warms_the_signals_once(monkeypatc
     assert first.to_xarray()["u"].shape == second.to_xarray()["u"].shape == (19, 3)
 
 
-def test_the_second_loop_is_traced_once_the_first_compiles():
-    """A switching run's own loop is traced first, and the other kind's loop on its thread only
-    once the first one's backend compilation has begun (tracing holds the interpreter lock:
-    the loop the run waits for compiles from the earliest moment)."""
-    import jax.monitoring
-
+@pytest.mark.parametrize(
+    "unroll, order",
+    [
+        (None, ["MainThread", "mascot-compile-implicit"]),
+        (False, ["mascot-compile-implicit", "MainThread"]),
+    ],
+    ids=["unrolled-explicit-first", "rolled-implicit-first"],
+)
+def test_the_loop_with_the_longer_compilation_is_traced_first(unroll, order):
+    """Tracing holds the interpreter lock: a switching run traces its two loops one after the
+    other, the larger program first, and the second once the first one's backend compilation
+    has begun. With its stages unrolled (up to m = 2) the explicit loop, which the run starts
+    with, is the larger; rolled, the implicit loop on the thread."""
     traced = []
 
     def listener(event, duration, **kwargs):
@@ -219,11 +226,13 @@ def test_the_second_loop_is_traced_once_the_first_compiles():
 
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:
-        ts = np.linspace(0.0, 0.5, 23)  # shapes of its own: both loops are traced anew
-        mascot.simulate(ring_network(), 0.5, X0, ts=ts, solver=mascot.AutoSwitch(stiff=ROSENBROCK))
+        # shapes of their own: both loops are traced anew
+        ts = np.linspace(0.0, 0.5, 23 if unroll is None else 25)
+        solver = mascot.AutoSwitch(stiff=ROSENBROCK, unroll=unroll)
+        mascot.simulate(ring_network(), 0.5, X0, ts=ts, solver=solver)
     finally:
         jax.monitoring.unregister_event_duration_listener(listener)
-    assert traced == ["MainThread", "mascot-compile-implicit"]
+    assert traced == order
 
 
 @pytest.mark.parametrize(

@@ -49,6 +49,16 @@ def dominant_eigenvalue(problem, st: LoopState):
 KINDS = ("explicit", "implicit")
 
 
+def explicit_unrolled(solver: AbstractSolver, layouts) -> bool:
+    """Whether the explicit stages of an :class:`AutoSwitch` run are unrolled: its
+    ``unroll``, by default up to order m = 2 (see ``_explicit.attempt``). Unrolled, the
+    explicit loop is the larger program of the two (Example 2 compiles it in 3.0 s and the
+    implicit one in 2.8 s); rolled, the smaller (the third-order network: 2.6 s and 7.8 s)."""
+    if solver.implicit is not solver and solver.unroll is not None:
+        return solver.unroll
+    return max(lay.m for lay in layouts) <= 2
+
+
 def stepper(problem, solver: AbstractSolver, t_end, kind: str | None = None):
     """One step attempt from a refreshed state: the Rosenbrock step, or for an
     :class:`AutoSwitch` the step of the current kind and the switch between them (with
@@ -58,11 +68,7 @@ def stepper(problem, solver: AbstractSolver, t_end, kind: str | None = None):
     sw, solver = solver, solver.implicit
     coupling = _rosenbrock.coupling_mode(solver, problem.n)
     adjacency = problem.adjacency() if coupling == "exact" else None
-    # the explicit stages unrolled up to m = 2 (see _explicit.attempt)
-    if switching and sw.unroll is not None:
-        unroll_explicit = sw.unroll
-    else:
-        unroll_explicit = max(lay.m for lay in problem.layouts) <= 2
+    unroll_explicit = explicit_unrolled(sw, problem.layouts)
     rk = sw.tableau if switching else None
     tab = solver.tableau
 
