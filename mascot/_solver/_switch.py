@@ -61,8 +61,9 @@ class AutoSwitch(AbstractSolver):
     ``mascot._compile``); the explicit loop evaluates no Jacobian.
 
     Error norm, step limit and failure handling are ``stiff``'s. In an ensemble
-    (:func:`simulate_ensemble`) the members are integrated with ``stiff`` alone: under ``vmap``
-    both branches of the switch would be computed at every step."""
+    (:func:`simulate_ensemble`) a batch of members takes one kind of step at a time (under
+    ``vmap`` both branches of the switch would be computed at every step): a member that
+    switches waits for a batch of the other kind."""
 
     stiff: RosenbrockW = RosenbrockW()
     explicit: str = "DOP853"
