@@ -166,8 +166,9 @@ def simulate(
     )
     start = time.perf_counter()
     # transfers, not JAX operations: each of those compiles a small program in a new process
-    y0j = jax.device_put(tuple(np.asarray(a, float) for a in y0))
-    state = initial_state(closed.layouts, t0, y0j, grid, stiff=solver.implicit is solver)
+    y0 = tuple(np.asarray(a, float) for a in y0)
+    state = initial_state(closed.layouts, t0, y0, grid, stiff=solver.implicit is solver)
+    y0j = state.y  # the initial values on the device
     t_end, per_round = jax.device_put(np.asarray(t1, float)), FIRST_ROUND_STEPS
     other = compile_other_kind(closed, solver, state, t_end)
     warmup, warmed = None, False

@@ -84,11 +84,11 @@ def host_initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
     dtype = ts.dtype
     y0 = tuple(np.asarray(a) for a in y0)
 
-    def full(shape, value, kind=dtype):
-        return np.full(shape, value, kind)
+    def full(shape, value):
+        return np.full(shape, value, dtype)
 
-    def scalar(value, kind=dtype):
-        return np.asarray(value, kind)
+    def scalar(value):
+        return np.asarray(value, dtype)
 
     def count(value=0):
         return np.asarray(value, np.int64)
