@@ -2,6 +2,7 @@
 
     python benchmarks/scale.py                       # n = 100, 1000, 10000; t1 = 10
     python benchmarks/scale.py --sizes 100 1000 --t1 5 --out scale.json
+    python benchmarks/scale.py --method multirate    # mascot.Multirate instead of AutoSwitch
 
 Every size runs in its own process: build the scenario, one short run on the same output grid
 (compiles), then the full run. Reported: time per simulated second, steps, compile time, peak
@@ -31,8 +32,9 @@ WORKER = r"""
 import json, resource, sys, time
 import numpy as np
 import mascot
-n, t1, seed = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+n, t1, seed, method = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 spec = mascot._cases.random_example2_spec(n, t1=t1, seed=seed)
+spec["solver"] = {"method": method}
 t = time.perf_counter()
 sc = mascot.scenario_from_dict(spec, source="<scale>")
 build = time.perf_counter() - t
@@ -46,6 +48,8 @@ out = {
     "run_s": r.stats["wall_time_s"], "steps": r.stats["accepted_steps"],
     "rejected": r.stats["rejected_steps"], "complete": r.complete,
     "spread_initial": float(r.spread[0]), "spread_final": float(r.spread[-1]),
+    "method": method, "agent_steps": r.stats.get("agent_steps", r.stats["accepted_steps"] * n),
+    "largest_part": r.stats.get("largest_part"),
     "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
 }
 print("RESULT " + json.dumps(out))
@@ -64,10 +68,11 @@ def main() -> None:
     ap.add_argument("--timeout", type=float, default=1800.0)
     ap.add_argument("--out", default=str(HERE / "scale.json"))
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--method", choices=["auto", "multirate"], default="auto")
     args = ap.parse_args()
     rows = []
     print(
-        "| n | build [s] | compile [s] | run [s] | per simulated s [s] | steps | us/step/agent "
+        "| n | build [s] | compile [s] | run [s] | per simulated s [s] | steps | us/agent-step "
         "| peak RSS [MB] | spread 0 -> t1 |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
@@ -77,11 +82,13 @@ def main() -> None:
             n,
             args.t1,
             args.seed,
+            args.method,
             timeout=args.timeout,
             env={"PJRT_NPROC": str(args.threads)},
         )
         r["per_sim_second_s"] = r["run_s"] / args.t1
-        r["us_per_step_per_agent"] = 1e6 * r["run_s"] / r["steps"] / n
+        # per agent-step: a multirate run's steps differ between agents
+        r["us_per_step_per_agent"] = 1e6 * r["run_s"] / r["agent_steps"]
         rows.append(r)
         print(
             f"| {n} | {r['build_s']:.1f} | {r['compile_s']:.1f} | {r['run_s']:.1f} | "

@@ -90,6 +90,7 @@ from ._scenario._templates import example_names as example_names
 from ._scenario._templates import example_text as example_text
 from ._simulate import simulate as simulate
 from ._solver._base import AbstractSolver as AbstractSolver
+from ._solver._multirate import Multirate as Multirate
 from ._solver._rosenbrock import RosenbrockW as RosenbrockW
 from ._solver._switch import AutoSwitch as AutoSwitch
 from ._version import __version__ as __version__

@@ -112,7 +112,7 @@ def simulate_ensemble(
             isinstance(value, bool) or not isinstance(value, int) or value < 1
         ):
             raise MascotError(f"{name} must be an integer >= 1, got {value!r}")
-    solver = checked_solver(solver)
+    solver = checked_solver(solver, multirate=False)
     x0_arr = np.asarray(x0, dtype=float)
     if members is None and isinstance(network, Network):
         if x0_arr.ndim != 3:

@@ -103,6 +103,26 @@ def _check_known_steps(design: BacksteppingDesign, agents: tuple[Agent, ...]) ->
                 )
 
 
+class Forcing(eqx.Module):
+    """An input added to each agent's ``s_i``: a cubic ``sum_k coef[i, k] theta^k`` in
+    ``theta = (t - t0) / h`` (the neighbours outside a part of the network, interpolated over
+    a step ``[t0, t0 + h]``), in agent order."""
+
+    coef: Float[Array, "n 4"]
+    t0: Float[Array, ""]
+    h: Float[Array, ""]
+
+    def value(self, t) -> Float[Array, " n"]:
+        th = (t - self.t0) / self.h
+        c = self.coef
+        return c[:, 0] + th * (c[:, 1] + th * (c[:, 2] + th * c[:, 3]))
+
+    def rate(self, t) -> Float[Array, " n"]:
+        th = (t - self.t0) / self.h
+        c = self.coef
+        return (c[:, 1] + th * (2 * c[:, 2] + th * 3 * c[:, 3])) / self.h
+
+
 class _Group(eqx.Module):
     """Agents that share one structure (same regressor functions and dimensions), stacked."""
 
@@ -146,6 +166,8 @@ class ClosedLoop(eqx.Module):
     receivers: Array | None
     weights: Array | None
     dense: Array | None  # the (n, n) adjacency matrix of a small network (one product per sum)
+    # inputs from agents outside the network (a part integrated on its own: see ``Multirate``)
+    forcing: Forcing | None
 
     def __init__(self, network: Network, gammas: np.ndarray):
         n, m = network.n, network.m
@@ -187,6 +209,37 @@ class ClosedLoop(eqx.Module):
         self.receivers = None if small else jnp.asarray(topo.receivers)
         self.weights = None if small else jnp.asarray(topo.weights)
         self.dense = jnp.asarray(topo.adjacency) if small else None
+        self.forcing = None
+
+    def part(self, idx: Array, links, forcing: Forcing) -> ClosedLoop:
+        """The closed loop of the agents ``idx`` (0-based, a network of one group) alone: they
+        hear each other through ``links`` and the rest of the network through ``forcing``.
+        ``links`` is the ``(K, K)`` matrix ``a_{idx[k], idx[l]}`` for a part of at most
+        ``DENSE_MAX_AGENTS`` agents, else ``(senders, receivers, weights)`` in part positions
+        (padding edges of weight 0). Traceable: every array may be traced."""
+        if len(self.groups) != 1:
+            raise ValueError("part() needs a network whose agents share one structure")
+        (g,) = self.groups
+        k = int(idx.shape[0])
+        pick = jax.tree.map(lambda a: a[idx], (g.agents, g.const))
+        sub = object.__new__(type(self))
+        group = _Group(index=tuple(range(k)), agents=pick[0], const=pick[1], layout=g.layout)
+        small = k <= DENSE_MAX_AGENTS
+        senders, receivers, weights = (None, None, None) if small else links
+        fields = {
+            "design": self.design,
+            "groups": (group,),
+            "n": k,
+            "order": None,
+            "senders": senders,
+            "receivers": receivers,
+            "weights": weights,
+            "dense": links if small else None,
+            "forcing": forcing,
+        }
+        for name, value in fields.items():
+            object.__setattr__(sub, name, value)
+        return sub
 
     def neighbour_sum(self, z: Float[Array, " n"]) -> Float[Array, " n"]:
         """``sum_j a_ij z_j`` for an agent-ordered vector ``z``: one dense product for a small
@@ -228,6 +281,14 @@ class ClosedLoop(eqx.Module):
         """``s_i = sum_j a_ij y_j`` for each group's agents."""
         return self.gather(self.neighbour_sum(self.outputs(y)))
 
+    def inputs(self, t, y: tuple[Array, ...]) -> tuple[Array, ...]:
+        """Each agent's ``s_i`` at ``(t, y)``: the neighbour sums, plus the forcing from the
+        agents outside a :meth:`part`."""
+        s = self.neighbour_sum(self.outputs(y))
+        if self.forcing is not None:
+            s = s + self.forcing.value(t)
+        return self.gather(s)
+
     # -- one agent ------------------------------------------------------------------------
 
     def _agent_rhs(self, layout: StateLayout, agent: Agent, const, w, t, s):
@@ -244,7 +305,7 @@ class ClosedLoop(eqx.Module):
 
     def rhs_and_control(self, t, y):
         """``f(t, y)`` and every agent's control input ``u`` (per group)."""
-        s = self.neighbour_sums(y)
+        s = self.inputs(t, y)
         out = []
         for g, w, sg in zip(self.groups, y, s, strict=True):
             fn = jax.vmap(lambda a, c, w_, s_, lay=g.layout: self._agent_rhs(lay, a, c, w_, t, s_))
@@ -260,7 +321,8 @@ class ClosedLoop(eqx.Module):
         ``method="autodiff"`` differentiates the closed loop (forward mode);
         ``method="finite_difference"`` uses one-sided differences, all ``W + 1`` perturbed
         evaluations of an agent batched into one call."""
-        s = self.neighbour_sums(y)
+        s = self.inputs(t, y)
+        rate = None if self.forcing is None else self.gather(self.forcing.rate(t))
         fs, us, jacs, dts, dss = [], [], [], [], []
         for g, w, sg in zip(self.groups, y, s, strict=True):
             if method == "autodiff":
@@ -299,12 +361,14 @@ class ClosedLoop(eqx.Module):
             else:
                 raise ValueError(f"method must be 'autodiff' or 'finite_difference': {method!r}")
             dw, u, jw, jt, js = jax.vmap(one)(g.agents, g.const, w, sg)
+            if rate is not None:  # s_i depends on t through the forcing
+                jt = jt + js * rate[len(fs)][:, None]
             fs.append(dw), us.append(u), jacs.append(jw), dts.append(jt), dss.append(js)
         return tuple(fs), tuple(us), tuple(jacs), tuple(dts), tuple(dss)
 
     def signals(self, t, y) -> tuple[ControlSignals, ...]:
         """Every agent's :class:`ControlSignals` (per group) at one instant."""
-        s = self.neighbour_sums(y)
+        s = self.inputs(t, y)
         out = []
         for g, w, sg in zip(self.groups, y, s, strict=True):
             fn = jax.vmap(

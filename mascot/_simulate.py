@@ -12,10 +12,12 @@ from jaxtyping import ArrayLike
 from ._compile import compile_other_kind
 from ._compile import compiled_advance as _advance
 from ._errors import DivergenceError, MascotError
+from ._multirate_run import MultirateState, run_multirate
 from ._network import ClosedLoop, Network
 from ._result import SimulationResult, warm_signals
 from ._solver._base import DONE, RUNNING, STATUS_TEXT, AbstractSolver
 from ._solver._loop import KINDS
+from ._solver._multirate import Multirate
 from ._solver._state import initial_state, unfinished_on_host
 from ._solver._switch import AutoSwitch
 
@@ -59,12 +61,17 @@ def output_grid(t0: float, t1: float, ts: ArrayLike | None) -> np.ndarray:
     return grid
 
 
-def checked_solver(solver: AbstractSolver | None) -> AbstractSolver:
-    """The solver to use (default :class:`AutoSwitch`)."""
+def checked_solver(solver: AbstractSolver | None, *, multirate: bool = True) -> AbstractSolver:
+    """The solver to use (default :class:`AutoSwitch`); ``multirate=False`` (ensembles)
+    refuses :class:`Multirate`."""
     solver = AutoSwitch() if solver is None else solver
+    valid = "an AutoSwitch, a RosenbrockW" + (" or a Multirate" if multirate else "")
     if not isinstance(solver, AbstractSolver):
+        raise MascotError(f"solver must be {valid}, got {type(solver).__name__}")
+    if isinstance(solver, Multirate) and not multirate:
         raise MascotError(
-            f"solver must be an AutoSwitch or a RosenbrockW, got {type(solver).__name__}"
+            "solver Multirate is for single large networks; an ensemble's members take "
+            f"single-rate steps: give {valid}"
         )
     return solver
 
@@ -165,6 +172,11 @@ def simulate(
         network, x0, xi0=xi0, k0=k0, zeta0=zeta0, theta_hat0=theta_hat0
     )
     start = time.perf_counter()
+    if isinstance(solver, Multirate):
+        state = run_multirate(
+            closed, network.topology, solver, t0, t1, grid, np.asarray(y0[0], float), progress
+        )
+        return _result(network, closed, state, gam, x0, xi0_used, start, solver, throw)
     # transfers, not JAX operations: each of those compiles a small program in a new process
     y0 = tuple(np.asarray(a, float) for a in y0)
     state = initial_state(closed.layouts, t0, y0, grid, stiff=solver.implicit is solver)
@@ -191,9 +203,13 @@ def simulate(
             progress(float(state.t), t1)
     if other is not None:
         other.join()
-    wall = time.perf_counter() - start
     if warmup is not None:  # work of this call: nothing is left running after it returns
         warmup.join()
+    return _result(network, closed, state, gam, x0, xi0_used, start, solver, throw)
+
+
+def _result(network, closed, state, gam, x0, xi0_used, start, solver, throw) -> SimulationResult:
+    wall = time.perf_counter() - start
     status = int(state.status)
     if status == RUNNING:
         status = DONE
@@ -208,6 +224,13 @@ def simulate(
         wall_time=wall,
         solver=solver,
     )
+    if isinstance(state, MultirateState):
+        result.stats.update(
+            parts=state.parts,
+            part_steps=state.part_steps,
+            largest_part=state.largest_part,
+            agent_steps=state.agent_steps,
+        )
     if status != DONE and throw:
         err = DivergenceError(result.message)
         err.result = result

@@ -31,7 +31,7 @@ CASES = {
     "gains_length": ("agents.gains", "must be a list of 2 entries"),
     "lambda_length": ("design.lambda", "must have 2 entries, got 1"),
     "agents_count": ("agents.count", "is 4 but the graph has n = 3 agents"),
-    "solver_method": ("solver.method", "is 'lsoda'; one of auto, rosenbrock"),
+    "solver_method": ("solver.method", "is 'lsoda'; one of auto, rosenbrock, multirate"),
     "solver_explicit": ("solver.explicit", "is 'RK45'; one of DOPRI5, DOP853"),
     "nan_gain": ("design.c[0]", "must be finite, got nan"),
     "inf_initial": ("initial.x0[0][0]", "must be finite, got inf"),

@@ -289,7 +289,9 @@ def test_bad_settings_are_refused(kwargs, fragment):
 
 
 def test_solver_must_be_a_solver():
-    with pytest.raises(MascotError, match="solver must be an AutoSwitch or a RosenbrockW, got"):
+    with pytest.raises(
+        MascotError, match="solver must be an AutoSwitch, a RosenbrockW or a Multirate, got"
+    ):
         mascot.simulate(ring_network(), 1.0, X0, solver="rodas")
 
 
@@ -355,7 +357,9 @@ def test_scenario_solver_section(solver, kind, explicit):
 def test_scenario_explicit_pair_needs_the_switching_method():
     spec = mascot._cases.third_order_spec(t1=1.0)
     spec["solver"] = {"method": "rosenbrock", "explicit": "DOPRI5"}
-    with pytest.raises(MascotError, match="solver.explicit: applies to method = 'auto' only"):
+    with pytest.raises(
+        MascotError, match="solver.explicit: applies to method = 'auto' or 'multirate' only"
+    ):
         mascot.scenario_from_dict(spec)
 
 

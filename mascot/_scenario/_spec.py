@@ -37,6 +37,7 @@ from .._nussbaum import NUSSBAUM_KINDS
 from .._reference import ReferenceGenerator, check_lambda, lambda_roots
 from .._simulate import output_grid
 from .._solver._base import AbstractSolver
+from .._solver._multirate import Multirate
 from .._solver._rk_tableau import TABLEAUX
 from .._solver._rosenbrock import RosenbrockW
 from .._solver._switch import AutoSwitch
@@ -410,8 +411,8 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     spec["name"] = name
     spec["output"] = out_spec
     spec["solver"] = {
-        "method": "rosenbrock" if solver.implicit is solver else "auto",
-        **({} if solver.implicit is solver else {"explicit": solver.explicit}),
+        "method": solver_method(solver),
+        **({} if solver.implicit is solver else {"explicit": solver.tableau.name}),
         "rtol": solver.rtol,
         "atol": solver.atol,
         "max_steps": solver.max_steps,
@@ -1076,13 +1077,20 @@ def _polynomial(lam) -> str:
 # -- output and solver -----------------------------------------------------------------------
 
 
+def solver_method(solver: AbstractSolver) -> str:
+    """The ``[solver] method`` of a solver: ``"rosenbrock"``, ``"auto"`` or ``"multirate"``."""
+    if isinstance(solver, Multirate):
+        return "multirate"
+    return "rosenbrock" if solver.implicit is solver else "auto"
+
+
 def _solver(ctx, data) -> AbstractSolver:
     s = _table(ctx, data, "solver", "")
     choices = {
         "jacobian": ("autodiff", "finite_difference"),
         "coupling": ("auto", "exact", "krylov", "none"),
     }
-    methods = ("auto", "rosenbrock")
+    methods = ("auto", "rosenbrock", "multirate")
     _unknown(ctx, s, ("method", "explicit", "rtol", "atol", "max_steps", *choices), "solver")
     method = s.get("method", "auto")
     if method not in methods:
@@ -1090,8 +1098,11 @@ def _solver(ctx, data) -> AbstractSolver:
     explicit = s.get("explicit", "DOP853")
     if explicit not in TABLEAUX:
         ctx.fail("solver.explicit", f"is {_show(explicit)}; one of {', '.join(TABLEAUX)}")
-    if "explicit" in s and method != "auto":
-        ctx.fail("solver.explicit", f"applies to method = 'auto' only, not {_show(method)}")
+    if "explicit" in s and method == "rosenbrock":
+        ctx.fail(
+            "solver.explicit",
+            f"applies to method = 'auto' or 'multirate' only, not {_show(method)}",
+        )
     kw: dict[str, Any] = {}
     for key in ("rtol", "atol"):
         if key in s:
@@ -1107,7 +1118,10 @@ def _solver(ctx, data) -> AbstractSolver:
         stiff = RosenbrockW(**kw)
     except MascotError as err:
         ctx.fail("solver", str(err))
-    return AutoSwitch(stiff=stiff, explicit=explicit) if method == "auto" else stiff
+    if method == "rosenbrock":
+        return stiff
+    switching = AutoSwitch(stiff=stiff, explicit=explicit)
+    return Multirate(fine=switching) if method == "multirate" else switching
 
 
 def _output(ctx, data, t1: float, states: int, n: int, m: int) -> tuple[np.ndarray, dict]:

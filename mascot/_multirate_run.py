@@ -1,0 +1,291 @@
+"""The loop over the coarse steps of a :class:`Multirate` run, on the host: each coarse step
+is a compiled call for the whole network, and the part of the network that it leaves above
+the tolerance (a different set of agents every step) a second compiled call, padded to one of
+a few sizes so that each size compiles once."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._errors import MascotError
+from ._network import DENSE_MAX_AGENTS, ClosedLoop
+from ._solver._base import DONE, MAX_STEPS, NON_FINITE, RUNNING, STEP_COLLAPSE
+from ._solver._loop import explicit_unrolled
+from ._solver._multirate import (
+    Multirate,
+    coarse_rosenbrock,
+    coarse_step,
+    evaluate_field,
+    fine_part,
+    peaks,
+)
+
+# part sizes: powers of 4 from MIN_PART (a part is padded up to the next one)
+MIN_PART = 16
+EDGE_BLOCK = 4  # edge slots of a large part per agent (mean in-degree 2 in the benchmark)
+PROGRESS_SECONDS = 0.25
+# Every PROBE_EVERY accepted coarse steps one is taken with the other kind (explicit or
+# Rosenbrock); the run goes on with the kind that lets the longer step per unit of cost, a
+# Rosenbrock step counting COST_ROSENBROCK explicit ones (per agent: 8 stages, the Jacobian
+# blocks and their inverses, against 12 field evaluations).
+PROBE_EVERY, COST_ROSENBROCK = 16, 2.5
+
+
+def part_size(k: int, n: int) -> int:
+    """The padded size of a part of ``k`` agents in a network of ``n``."""
+    size = MIN_PART
+    while size < k:
+        size *= 4
+    return min(size, n)
+
+
+@dataclasses.dataclass
+class MultirateState:
+    """What a :class:`Multirate` run hands to ``SimulationResult.from_loop``: the fields of
+    a ``LoopState`` that it reads (one group)."""
+
+    t: float
+    h: float
+    ts: np.ndarray
+    saved: tuple[np.ndarray, ...]
+    saved_upto: int
+    steps: int
+    rejected: int
+    rhs_evals: int
+    jac_evals: int
+    explicit_steps: int
+    switches: int
+    peak_u: tuple[np.ndarray, ...]
+    peak_x: tuple[np.ndarray, ...]
+    worst: int
+    status: int
+    part_steps: int = 0
+    agent_steps: int = 0
+    parts: int = 0
+    largest_part: int = 0
+
+
+class _Graph:
+    """Who hears whom, on the host: the in-edges of each agent and the agents that hear it."""
+
+    def __init__(self, topology):
+        self.n = topology.n
+        snd = np.asarray(topology.senders, np.int64)
+        rcv = np.asarray(topology.receivers, np.int64)
+        self.senders, self.receivers = snd, rcv
+        self.weights = np.asarray(topology.weights, float)
+        order = np.argsort(snd, kind="stable")
+        self.out_ptr = np.searchsorted(snd[order], np.arange(self.n + 1))
+        self.out_receivers = rcv[order]
+
+    def hearers(self, agents: np.ndarray) -> np.ndarray:
+        """The agents that hear any of ``agents``."""
+        if agents.size == 0:
+            return agents
+        lo, hi = self.out_ptr[agents], self.out_ptr[agents + 1]
+        take = np.concatenate([self.out_receivers[a:b] for a, b in zip(lo, hi, strict=True)])
+        return take
+
+    def links(self, idx: np.ndarray, real: int):
+        """How the agents ``idx`` hear each other (their ``real`` first slots; the padding
+        slots, copies of ``idx[0]``, copy its row and are heard by no one): the matrix
+        ``a_{idx[k], idx[l]}`` for a part of at most ``DENSE_MAX_AGENTS``, else the edges
+        ``(senders, receivers, weights)`` in slot positions, padded with edges of weight 0 to
+        a multiple of ``EDGE_BLOCK`` times the part size."""
+        pos = np.full(self.n, -1, np.int64)
+        pos[idx[:real]] = np.arange(real)
+        ps, pr = pos[self.senders], pos[self.receivers]
+        keep = (ps >= 0) & (pr >= 0)
+        ps, pr, w = ps[keep], pr[keep], self.weights[keep]
+        size = idx.size
+        if size <= DENSE_MAX_AGENTS:
+            out = np.zeros((size, size))
+            np.add.at(out, (pr, ps), w)
+            out[real:] = out[0]
+            return out
+        first = pr == 0  # the padding slots hear what slot 0 hears
+        pad_slots = np.arange(real, size)
+        ps = np.concatenate([ps, np.tile(ps[first], pad_slots.size)])
+        pr = np.concatenate([pr, np.repeat(pad_slots, int(first.sum()))])
+        w = np.concatenate([w, np.tile(w[first], pad_slots.size)])
+        cap = EDGE_BLOCK * size
+        while cap < ps.size:
+            cap *= 2
+        fill = cap - ps.size
+        zeros = np.zeros(fill, np.int64)
+        return (
+            np.concatenate([ps, zeros]),
+            np.concatenate([pr, zeros]),
+            np.concatenate([w, np.zeros(fill)]),
+        )
+
+
+def run_multirate(
+    closed: ClosedLoop,
+    topology,
+    solver: Multirate,
+    t0: float,
+    t1: float,
+    grid: np.ndarray,
+    y0: np.ndarray,
+    progress: Callable[[float, float], None] | None = None,
+) -> MultirateState:
+    """Integrate ``closed`` (one group; ``y0`` its ``(n, W)`` initial state) from ``t0`` to
+    ``t1`` with ``solver``, saving the state at the times ``grid`` (every coarse step that
+    would pass one ends there)."""
+    if len(closed.groups) != 1:
+        raise MascotError(
+            "solver Multirate needs agents that share one structure (the same regressor "
+            f"functions and dimensions); this network has {len(closed.groups)} kinds of agent"
+        )
+    n, width = y0.shape
+    layout = closed.groups[0].layout
+    graph = _Graph(topology)
+    unroll = explicit_unrolled(solver.fine, closed.layouts)
+    tab = solver.tableau
+    alphas = (
+        1.0 / 8.0 if tab.e_low is not None else tab.alpha,
+        1.0 / (solver.implicit.tableau.embedded_order + 1),
+    )
+    costs = (1.0, COST_ROSENBROCK)
+    kind, since_probe, rate = 0, 0, 0.0  # 0 explicit, 1 Rosenbrock; rate: step per cost
+    cap = max(MIN_PART, math.ceil(solver.capacity * n))
+    over = max(1, math.floor(solver.fraction * n))  # the agents the step size lets through
+
+    t = float(t0)
+    y = jnp.asarray(y0)
+    f, u = evaluate_field(closed, jnp.asarray(t), (y,))
+    peak_u, peak_x = peaks(closed, jnp.zeros(n), jnp.zeros((n, layout.m)), (y,), u)
+    saved: list = []
+    k_out = 0
+    if grid[0] <= t:
+        saved.append(y)
+        k_out = 1
+    h_part = np.full(n, np.nan)
+    stiff = np.zeros(n, bool)
+    st = MultirateState(
+        t=t, h=0.0, ts=grid, saved=(), saved_upto=0, steps=0, rejected=0, rhs_evals=1,
+        jac_evals=0, explicit_steps=0, switches=0, peak_u=(), peak_x=(), worst=-1,
+        status=RUNNING,
+    )  # fmt: skip
+    # the first coarse step: Hairer's 0.01 ||y|| / ||f|| in the error norm's scaling
+    scale = solver.atol + solver.rtol * np.abs(np.asarray(y))
+    d0 = float(np.max(np.abs(np.asarray(y)) / scale))
+    d1 = float(np.max(np.abs(np.asarray(f[0])) / scale))
+    big_h = 0.01 * d0 / d1 if d0 > 1e-5 and d1 > 1e-5 else 1e-6
+    big_h = min(max(big_h, 1e-10), t1 - t)
+    shown = time.perf_counter()
+    while t < t1 and st.status == RUNNING:
+        t_next = grid[k_out] if k_out < grid.size else t1
+        h = big_h
+        hits = t + h >= t_next - 1e-12 * max(1.0, abs(t_next))
+        if hits:
+            h = t_next - t
+        probe = since_probe >= PROBE_EVERY
+        now = 1 - kind if probe else kind
+        if now:
+            y1, e = coarse_rosenbrock(closed, solver, jnp.asarray(t), (y,), jnp.asarray(h))
+            st.rhs_evals += solver.implicit.tableau.stages
+            st.jac_evals += 1
+        else:
+            y1, e = coarse_step(closed, solver, jnp.asarray(t), (y,), f, jnp.asarray(h), unroll)
+            st.rhs_evals += tab.stages
+            st.explicit_steps += 1
+        e = np.asarray(e)
+        st.steps += 1
+        q = float(np.partition(e, n - 1 - min(over, n - 1))[n - 1 - min(over, n - 1)])
+        factor = 0.9 * max(q, 1e-10) ** (-alphas[now]) if np.isfinite(q) else 0.2
+        factor = min(max(factor, 0.2), 5.0)
+        part = np.flatnonzero(~(e <= 1.0))
+        if solver.halo and part.size:
+            part = np.union1d(part, graph.hearers(part))
+        lost = False  # a probe of the other kind that does not win leaves the step size
+        if probe:  # the kind that lets the longer step per cost goes on
+            since_probe = 0
+            if part.size > cap:
+                st.rejected += 1
+                continue
+            if factor / costs[now] > rate:
+                kind, st.switches = now, st.switches + 1
+            else:
+                lost = True
+        else:
+            rate = factor / costs[now]
+        if part.size > cap:
+            st.rejected += 1
+            big_h = h * min(factor, 0.9)
+            if big_h < 1e-13 * max(1.0, abs(t)):
+                st.status = STEP_COLLAPSE
+                st.worst = int(np.argmax(np.where(np.isfinite(e), e, np.inf))) * width
+            continue
+        if part.size:
+            size = part_size(part.size, n)
+            idx = np.concatenate([part, np.full(size - part.size, part[0])])
+            links = jax.tree.map(jnp.asarray, graph.links(idx, part.size))
+            hp = h_part[part]
+            start = float(np.nanmin(hp)) if np.any(np.isfinite(hp)) else h / 4
+            y_new, f_new, u_new, pst, peak_u, peak_x = fine_part(
+                closed, solver, jnp.asarray(idx), links, jnp.asarray(t),
+                jnp.asarray(h), y, f, y1[0], jnp.asarray(min(start, h)),
+                jnp.asarray(bool(np.any(stiff[part]))), peak_u, peak_x,
+            )  # fmt: skip
+            got = jax.device_get(
+                (pst.status, pst.steps, pst.h, pst.stiff, pst.rhs_evals, pst.jac_evals,
+                 pst.switches, pst.worst)
+            )  # fmt: skip
+            status, p_steps, p_h, p_stiff, p_rhs, p_jac, p_switches, worst = got
+            st.parts += 1
+            st.largest_part = max(st.largest_part, int(part.size))
+            st.part_steps += int(p_steps)
+            st.agent_steps += int(p_steps) * int(part.size)
+            st.rhs_evals += int(p_rhs)
+            st.jac_evals += int(p_jac)
+            st.switches += int(p_switches)
+            if int(status) != RUNNING:
+                st.status = int(status)
+                worst = int(worst)
+                st.worst = int(idx[worst // width]) * width + worst % width if worst >= 0 else -1
+                break
+            h_part[part], stiff[part] = float(p_h), bool(p_stiff)
+        else:
+            y_new = y1[0]
+            f_new, u_new = evaluate_field(closed, jnp.asarray(t + h), (y_new,))
+        st.agent_steps += n
+        st.rhs_evals += 1
+        t = t_next if hits else t + h
+        y, f = y_new, f_new
+        peak_u, peak_x = peaks(closed, peak_u, peak_x, (y,), u_new)
+        if hits and k_out < grid.size:
+            saved.append(y)
+            k_out += 1
+        if not lost:
+            big_h = max(big_h, h * factor) if hits else h * factor
+        since_probe += 1
+        if st.steps >= solver.max_steps and t < t1:
+            st.status = MAX_STEPS
+        if progress is not None and time.perf_counter() - shown >= PROGRESS_SECONDS:
+            progress(t, t1)
+            shown = time.perf_counter()
+    if not np.all(np.isfinite(np.asarray(y))) and st.status == RUNNING:
+        st.status = NON_FINITE
+    buffer = np.full((grid.size, n, width), np.nan)
+    if saved:
+        buffer[: len(saved)] = np.asarray(jnp.stack(saved))
+    st.t, st.h = t, big_h
+    st.saved, st.saved_upto = (buffer,), len(saved)
+    st.peak_u, st.peak_x = (np.asarray(peak_u),), (np.asarray(peak_x),)
+    if st.status == RUNNING:
+        st.status = DONE
+    if progress is not None:
+        progress(t, t1)
+    return st
+
+
+__all__ = ["run_multirate", "MultirateState", "part_size"]
