@@ -26,6 +26,7 @@ from ._solver._multirate import (
     fine_part,
     peaks,
 )
+from ._solver._refresh import starting_step
 
 # part sizes: powers of 4 from MIN_PART (a part is padded up to the next one)
 MIN_PART = 16
@@ -90,8 +91,7 @@ class _Graph:
         if agents.size == 0:
             return agents
         lo, hi = self.out_ptr[agents], self.out_ptr[agents + 1]
-        take = np.concatenate([self.out_receivers[a:b] for a, b in zip(lo, hi, strict=True)])
-        return take
+        return np.concatenate([self.out_receivers[a:b] for a, b in zip(lo, hi, strict=True)])
 
     def links(self, idx: np.ndarray, real: int):
         """How the agents ``idx`` hear each other (their ``real`` first slots; the padding
@@ -157,7 +157,9 @@ def run_multirate(
     costs = (1.0, COST_ROSENBROCK)
     kind, since_probe, rate = 0, 0, 0.0  # 0 explicit, 1 Rosenbrock; rate: step per cost
     cap = max(MIN_PART, math.ceil(solver.capacity * n))
-    over = max(1, math.floor(solver.fraction * n))  # the agents the step size lets through
+    # the step size lets ``fraction`` of the agents through: it is set by the error of the
+    # agent at this rank from the smallest (0-based)
+    rank = n - 1 - min(max(1, math.floor(solver.fraction * n)), n - 1)
 
     t = float(t0)
     y = jnp.asarray(y0)
@@ -175,12 +177,7 @@ def run_multirate(
         jac_evals=0, explicit_steps=0, switches=0, peak_u=(), peak_x=(), worst=-1,
         status=RUNNING,
     )  # fmt: skip
-    # the first coarse step: Hairer's 0.01 ||y|| / ||f|| in the error norm's scaling
-    scale = solver.atol + solver.rtol * np.abs(np.asarray(y))
-    d0 = float(np.max(np.abs(np.asarray(y)) / scale))
-    d1 = float(np.max(np.abs(np.asarray(f[0])) / scale))
-    big_h = 0.01 * d0 / d1 if d0 > 1e-5 and d1 > 1e-5 else 1e-6
-    big_h = min(max(big_h, 1e-10), t1 - t)
+    big_h = float(starting_step(solver, (y,), f, t, t1))  # the first coarse step
     shown = time.perf_counter()
     while t < t1 and st.status == RUNNING:
         t_next = grid[k_out] if k_out < grid.size else t1
@@ -200,7 +197,7 @@ def run_multirate(
             st.explicit_steps += 1
         e = np.asarray(e)
         st.steps += 1
-        q = float(np.partition(e, n - 1 - min(over, n - 1))[n - 1 - min(over, n - 1)])
+        q = float(np.partition(e, rank)[rank])
         factor = 0.9 * max(q, 1e-10) ** (-alphas[now]) if np.isfinite(q) else 0.2
         factor = min(max(factor, 0.2), 5.0)
         part = np.flatnonzero(~(e <= 1.0))

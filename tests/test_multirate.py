@@ -154,7 +154,8 @@ def test_agents_of_two_structures_are_refused():
     jax.clear_caches()
 
 
-def test_an_agent_whose_coarse_step_is_not_finite_has_an_infinite_error():
+@pytest.mark.parametrize("second", [True, False])  # DOP853's two estimates, DOPRI5's one
+def test_an_agent_whose_coarse_step_is_not_finite_has_an_infinite_error(second):
     """A NaN estimate fails every comparison and the pair's combination would map it to 0:
     the agent would be taken as integrated to the tolerance."""
     from mascot._solver._multirate import agent_errors
@@ -162,7 +163,7 @@ def test_an_agent_whose_coarse_step_is_not_finite_has_an_infinite_error():
     y = (jnp.ones((4, 3)),)
     y_new = (jnp.ones((4, 3)).at[1, 2].set(jnp.nan).at[3, 0].set(jnp.inf),)
     err = (jnp.full((4, 3), 1e-12).at[1].set(jnp.nan),)
-    e = np.asarray(agent_errors(mascot.Multirate(), err, err, y, y_new))
+    e = np.asarray(agent_errors(mascot.Multirate(), err, err if second else None, y, y_new))
     assert np.isinf(e[1]) and np.isinf(e[3])
     assert np.all(np.isfinite(e[[0, 2]])) and np.all(e[[0, 2]] < 1)
 

@@ -28,17 +28,24 @@ def error_norm(solver, err, y, y_new):
     return jnp.max(jnp.stack([jnp.max(r) for r in rms(solver, err, y, y_new)]))
 
 
-def explicit_norm(solver, err, err_low, y, y_new):
-    """The explicit pair's norm: DOP853 combines its two estimates per agent as
-    ``e5^2 / sqrt(e5^2 + 0.01 e3^2)``; a pair without a second estimate (``err_low`` None)
-    uses :func:`error_norm`."""
+def explicit_agent_norms(solver, err, err_low, y, y_new):
+    """Per group, each agent's norm of an explicit pair's step: DOP853 combines its two
+    estimates as ``e5^2 / sqrt(e5^2 + 0.01 e3^2)``; a pair without a second estimate
+    (``err_low`` None) takes the RMS of :func:`rms`."""
     if err_low is None:
-        return error_norm(solver, err, y, y_new)
+        return rms(solver, err, y, y_new)
     combined = []
     for e5, e3 in zip(rms(solver, err, y, y_new), rms(solver, err_low, y, y_new), strict=True):
         den = e5**2 + 0.01 * e3**2
-        combined.append(jnp.max(jnp.where(den > 0, e5**2 / jnp.sqrt(den), 0.0)))
-    return jnp.max(jnp.stack(combined))
+        combined.append(jnp.where(den > 0, e5**2 / jnp.sqrt(den), 0.0))
+    return combined
+
+
+def explicit_norm(solver, err, err_low, y, y_new):
+    """The explicit pair's norm: the largest of :func:`explicit_agent_norms`."""
+    return jnp.max(
+        jnp.stack([jnp.max(r) for r in explicit_agent_norms(solver, err, err_low, y, y_new)])
+    )
 
 
 def step_size(st: LoopState, t_end):

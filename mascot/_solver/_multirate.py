@@ -28,7 +28,7 @@ from .._errors import MascotError
 from .._network import Forcing
 from . import _rosenbrock
 from ._base import AbstractSolver, check_tol
-from ._control import rms
+from ._control import explicit_agent_norms, rms
 from ._explicit import attempt
 from ._field import field
 from ._loop import advance
@@ -100,15 +100,11 @@ class Multirate(AbstractSolver):
 
 
 def agent_errors(solver: Multirate, err, err_low, y, y_new) -> jax.Array:
-    """Each agent's error norm of a coarse step, in agent order: the explicit pair's
-    combination of its two estimates (see ``_control.explicit_norm``) over ``fine``'s
-    explicit tolerance; non-finite as inf."""
-    fine = solver.fine
-    parts = []
-    for e5, e3 in zip(rms(fine, err, y, y_new), rms(fine, err_low, y, y_new), strict=True):
-        den = e5**2 + 0.01 * e3**2
-        parts.append(jnp.where(den > 0, e5**2 / jnp.sqrt(den), 0.0))
-    e = (parts[0] if len(parts) == 1 else jnp.concatenate(parts)) / fine.explicit_tolerance
+    """Each agent's error norm of a coarse explicit step, in agent order: the pair's norm
+    (``_control.explicit_agent_norms``) over ``fine``'s explicit tolerance; non-finite as
+    inf."""
+    norms = explicit_agent_norms(solver.fine, err, err_low, y, y_new)
+    e = jnp.concatenate([jnp.ravel(r) for r in norms]) / solver.fine.explicit_tolerance
     return _infinite_where_not_finite(e, y_new)
 
 
@@ -129,10 +125,6 @@ def evaluate_field(problem, t, y):
 def coarse_step(problem, solver: Multirate, t, y, f, h, unroll: bool):
     """One coarse step of size ``h`` for every agent: ``(y_new, errors)`` with each agent's
     error norm (:func:`agent_errors`, agent order)."""
-    if solver.tableau.e_low is None:  # DOPRI5: one estimate
-        y_new, err, _, _, _, _ = attempt(solver.tableau, problem, t, y, f, h, unroll=unroll)
-        e = jnp.concatenate([jnp.ravel(r) for r in rms(solver.fine, err, y, y_new)])
-        return y_new, _infinite_where_not_finite(e / solver.fine.explicit_tolerance, y_new)
     y_new, err, err_low, _, _, _ = attempt(solver.tableau, problem, t, y, f, h, unroll=unroll)
     return y_new, agent_errors(solver, err, err_low, y, y_new)
 
