@@ -274,7 +274,9 @@ def job_diffrax(job, st: State):
 
 
 def job_compile_order(job, st: State):
-    """mascot's compile time for a small network of order m (first simulate minus second)."""
+    """mascot's compile time for a small network of order m: the first simulate minus the
+    faster of two more (the second call can still compile the dataset's signals, which a
+    first call that ends before its second loop has compiled leaves for it: m = 2 0.4 s)."""
     t0 = time.perf_counter()
     import mascot
 
@@ -302,7 +304,7 @@ def job_compile_order(job, st: State):
     )
     x0 = np.array([[0.5 * (-1) ** i] + [0.0] * (m - 1) for i in range(n)])
     times = []
-    for _ in range(2):
+    for _ in range(3):
         st.phase(f"simulate {len(times) + 1}")
         start = time.perf_counter()
         r = mascot.simulate(net, job["t1"], x0, throw=False)
@@ -310,7 +312,7 @@ def job_compile_order(job, st: State):
         st.data["runs"] = times
         st.data.update(steps=r.stats["steps"], complete=bool(r.complete))
         st.write()
-    st.data["compile_s"] = times[0] - times[1]
+    st.data["compile_s"] = times[0] - min(times[1:])
 
 
 def jnp_cos(x):

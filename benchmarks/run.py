@@ -334,9 +334,7 @@ def compile_by_order(quick: bool, cap: float, log) -> list[dict]:
             "status": st.get("status"),
             "import_s": st.get("import_s"),
             "first_s": (st.get("runs") or [None])[0],
-            "second_s": (st.get("runs") or [None, None])[1]
-            if len(st.get("runs") or []) > 1
-            else None,
+            "later_s": (st.get("runs") or [None])[1:],
             "compile_s": st.get("compile_s"),
             "steps": st.get("steps"),
         }
@@ -523,15 +521,32 @@ def markdown(rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
+def _orders_only(out_path: Path, quick: bool, cap: float, log) -> int:
+    """Measure the compile time per order and put it into ``out_path``, keeping the cases a
+    full run wrote there (replaced atomically: an interrupted run leaves the file as it was)."""
+    results = json.loads(out_path.read_text()) if out_path.exists() else {}
+    log("compile time by order m (3 agents on a ring)")
+    results["compile_by_order"] = compile_by_order(quick, 3 * cap, log)
+    results["compile_by_order_measured"] = time.strftime("%Y-%m-%d %H:%M:%S")
+    tmp = out_path.with_suffix(out_path.suffix + ".tmp")
+    text = json.dumps(results, indent=1, default=float)
+    tmp.write_text(text.replace(json.dumps(str(ROOT) + "/")[1:-1], ""))
+    os.replace(tmp, out_path)
+    print()
+    print(order_table(results["compile_by_order"]))
+    print(f"\nwritten {out_path}")
+    return 0
+
+
 def order_table(rows: list[dict]) -> str:
     out = [
-        "| m | agents | import s | first simulate s | second simulate s | compile s |",
+        "| m | agents | import s | first simulate s | later simulates s | compile s |",
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
         out.append(
             f"| {r['m']} | {r['n']} | {_fmt_s(r['import_s'])} | {_fmt_s(r['first_s'])} | "
-            f"{_fmt_s(r['second_s'])} | "
+            f"{' / '.join(_fmt_s(x) for x in r.get('later_s') or []) or '-'} | "
             + (
                 _fmt_s(r["compile_s"])
                 if r["compile_s"] is not None
@@ -571,6 +586,11 @@ def main(argv=None) -> int:
         help=f"baseline rtols to try, loosest first {LADDER}",
     )
     ap.add_argument("--no-orders", action="store_true", help="skip the compile time per order")
+    ap.add_argument(
+        "--orders-only",
+        action="store_true",
+        help="only the compile time per order, replacing that entry of --out (the rest kept)",
+    )
     ap.add_argument(
         "--references-only", action="store_true", help="compute (and cache) the references only"
     )
@@ -622,6 +642,8 @@ def _run(args, quick, cold_runs, reps, cap, ladder, log) -> int:
         text = json.dumps(results, indent=1, default=float)
         out_path.write_text(text.replace(json.dumps(str(ROOT) + "/")[1:-1], ""))
 
+    if args.orders_only:
+        return _orders_only(out_path, quick, cap, log)
     for key in args.cases:
         case = CASES[key]
         t1 = case.horizon(quick)

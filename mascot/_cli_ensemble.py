@@ -87,5 +87,6 @@ def cmd_ensemble(args, progress_cls, console) -> int:
         complete=True,
     )
     console().print(_summary_line(summary))
-    console().print(f"results written to {out}/ in {summary['total_wall_time_s']:.1f} s")
+    elapsed = time.perf_counter() - started  # the simulation, the dataset and the writing
+    console().print(f"results written to {out}/ ({elapsed:.1f} s, writing included)")
     return 0 if summary["completed"] == summary["members"] else 3

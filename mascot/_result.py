@@ -158,17 +158,15 @@ class SimulationResult:
         y = self.y
         return y.max(axis=1) - y.min(axis=1) if y.size else np.zeros(0)
 
-    def to_xarray(self) -> xr.Dataset:
-        """Every signal on the output grid as an :class:`xarray.Dataset` with coordinates
-        ``time``, ``agent`` (1..n), ``step`` (1..m) and ``theta`` (1..q)."""
-        import xarray as xr
-
+    def variables(self, times: int | None = None) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
+        """Every signal of :meth:`to_xarray` as ``(dims, values)``, on the output times
+        reached, or on ``times`` output times with NaN after the last one reached (an
+        ensemble stacks its members' variables)."""
         n, m, T = self.network.n, self.network.m, self.ts.size
         sigs = _signals_on_grid(
             self.closed, jnp.asarray(self.ts), tuple(map(jnp.asarray, self.states))
         )
-        q = max(g.layout.max_theta_dim for g in self.closed.groups)
-        nuss = self.network.design.nussbaum
+        q = self.theta_size
 
         def pad_k(lay, w):
             out = np.full(w.shape[:2] + (m,), np.nan)
@@ -176,16 +174,14 @@ class SimulationResult:
             return out
 
         def theta(lay, w):
-            out = np.full(w.shape[:2] + (m, max(q, 1)), np.nan)
+            out = np.full(w.shape[:2] + (m, q), np.nan)
             for l in lay.unknown_steps:
                 out[..., l - 1, : lay.theta_dim(l)] = w[..., lay.theta(l)]
             return out
 
-        sig_by_group = iter(sigs)
         z = np.full((T, n, m), np.nan)
         alpha = np.full((T, n, m), np.nan)
-        for g in self.closed.groups:
-            sg = next(sig_by_group)
+        for g, sg in zip(self.closed.groups, sigs, strict=True):
             z[:, g.idx] = np.asarray(sg.z)
             alpha[:, g.idx] = np.asarray(sg.alpha)
         k = self._gather(pad_k)
@@ -196,35 +192,42 @@ class SimulationResult:
             "z": (dims3, z),
             "alpha": (dims3, alpha),
             "k": (dims3, k),
-            "nussbaum": (dims3, np.asarray(nuss(jnp.asarray(k)))),
+            "nussbaum": (dims3, np.asarray(self.network.design.nussbaum(jnp.asarray(k)))),
             "zeta": (dims3, self._gather(lambda lay, w: w[..., lay.zeta])),
             "theta_hat": (dims3 + ("theta",), self._gather(theta)),
             "u": (("time", "agent"), alpha[..., m - 1]),
             "spread": (("time",), self.spread),
         }
-        ds = xr.Dataset(
-            data,
-            coords={
-                "time": ("time", self.ts, {"units": "s", "long_name": "time"}),
-                "agent": ("agent", np.arange(1, n + 1)),
-                "step": ("step", np.arange(1, m + 1)),
-                "theta": ("theta", np.arange(1, max(q, 1) + 1)),
-            },
-        )
-        descriptions = {
-            "x": "plant state x_{i,l} (eq. (1))",
-            "xi": "reference-generator state xi_{i,l} (eq. (2))",
-            "z": "error z_{i,l} (eq. (5))",
-            "alpha": "virtual control alpha_{i,l}; alpha_{i,m} = u_i (eqs. (3), (7))",
-            "k": "Nussbaum argument k_{i,l} (NaN at known-gain steps)",
-            "nussbaum": "Nussbaum gain N(k_{i,l})",
-            "zeta": "robust-term estimate zeta_{i,l}",
-            "theta_hat": "parameter estimate theta_hat_{i,l}, NaN-padded",
-            "u": "control input u_i",
-            "spread": "max_ij |y_i - y_j|",
+        if times is not None and times > T:
+            data = {
+                name: (dims, np.concatenate([v, np.full((times - T,) + v.shape[1:], np.nan)]))
+                for name, (dims, v) in data.items()
+            }
+        return data
+
+    @property
+    def theta_size(self) -> int:
+        """The length of the ``theta`` axis: the largest ``theta_hat_{i,l}`` (at least 1)."""
+        return max(1, max(g.layout.max_theta_dim for g in self.closed.groups))
+
+    def coords(self, ts: np.ndarray | None = None) -> dict[str, tuple]:
+        """The coordinates ``time`` (``ts``, default this run's), ``agent``, ``step``,
+        ``theta`` of :meth:`to_xarray`."""
+        n, m = self.network.n, self.network.m
+        return {
+            "time": ("time", self.ts if ts is None else ts, {"units": "s", "long_name": "time"}),
+            "agent": ("agent", np.arange(1, n + 1)),
+            "step": ("step", np.arange(1, m + 1)),
+            "theta": ("theta", np.arange(1, self.theta_size + 1)),
         }
-        for name, text in descriptions.items():
-            ds[name].attrs["long_name"] = text
+
+    def to_xarray(self) -> xr.Dataset:
+        """Every signal on the output grid as an :class:`xarray.Dataset` with coordinates
+        ``time``, ``agent`` (1..n), ``step`` (1..m) and ``theta`` (1..q)."""
+        import xarray as xr
+
+        ds = xr.Dataset(self.variables(), coords=self.coords())
+        describe(ds)
         ds.attrs.update({key: val for key, val in self.stats.items()})
         ds.attrs["complete"] = int(self.complete)
         ds.attrs["message"] = self.message
@@ -234,6 +237,27 @@ class SimulationResult:
                 ds.attrs["diverged_agent"] = self.diverged["agent"]
                 ds.attrs["diverged_signal"] = self.diverged["signal"]
         return ds
+
+
+DESCRIPTIONS = {
+    "x": "plant state x_{i,l} (eq. (1))",
+    "xi": "reference-generator state xi_{i,l} (eq. (2))",
+    "z": "error z_{i,l} (eq. (5))",
+    "alpha": "virtual control alpha_{i,l}; alpha_{i,m} = u_i (eqs. (3), (7))",
+    "k": "Nussbaum argument k_{i,l} (NaN at known-gain steps)",
+    "nussbaum": "Nussbaum gain N(k_{i,l})",
+    "zeta": "robust-term estimate zeta_{i,l}",
+    "theta_hat": "parameter estimate theta_hat_{i,l}, NaN-padded",
+    "u": "control input u_i",
+    "spread": "max_ij |y_i - y_j|",
+}
+
+
+def describe(ds: xr.Dataset) -> None:
+    """Give the signals of ``ds`` their ``long_name`` (:data:`DESCRIPTIONS`), in place."""
+    for name, text in DESCRIPTIONS.items():
+        if name in ds:
+            ds[name].attrs["long_name"] = text
 
 
 def _locate(closed: ClosedLoop, flat: int) -> dict[str, Any]:

@@ -218,10 +218,26 @@ def test_summary_and_dataset_agree_with_the_members(ensemble):
     np.testing.assert_array_equal(ds["x0"].values, X0)
 
 
+def test_dataset_holds_each_members_own_dataset():
+    x0 = X0.copy()
+    x0[1, 0, 0] = -12.0  # member 2 stops at t0: its signals are NaN on the whole grid
+    ens = mascot.simulate_ensemble(network(phi=only_above_minus_10), 6.0, x0, ts=TS, solver=SOLVER)
+    ds = ens.to_xarray()
+    assert ds.sizes["time"] == TS.size
+    for b, member in enumerate(ens.members):
+        own = member.to_xarray()
+        reached = own.sizes["time"]
+        for name, var in own.data_vars.items():
+            got = ds[name].values[b]
+            np.testing.assert_array_equal(got[:reached], var.values, err_msg=f"{name}, member {b}")
+            assert np.all(np.isnan(got[reached:])), (name, b)
+            assert ds[name].attrs["long_name"] == var.attrs["long_name"]
+        if member.complete:
+            assert reached == TS.size
+    assert ens.members[1].ts.size < TS.size  # the padding was exercised
+
+
 def test_bad_ensemble_input_is_named():
-    for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True), ("batch", None)):
-        with pytest.raises(mascot.MascotError, match=f"{name} must be an integer >= 1, got {bad}"):
-            mascot.simulate_ensemble(network(), 1.0, X0, **{name: bad})
     for name, bad in (("batch", 0), ("workers", 1.5), ("batch", True), ("batch", None)):
         with pytest.raises(mascot.MascotError, match=f"{name} must be an integer >= 1, got {bad}"):
             mascot.simulate_ensemble(network(), 1.0, X0, **{name: bad})

@@ -52,9 +52,10 @@ class Multirate(AbstractSolver):
     other kind, and the kind that allows the longer step per cost goes on. The agents must
     share one structure (one group, as the networks of the scale benchmark do).
 
-    When it pays (random Example-2 networks to t1 = 10, default tolerances): 1,000 agents in
-    about 150 s instead of 243 s; 100 agents 4x slower than single-rate. Each part is
-    integrated single-rate, so its fastest agent still sets its step."""
+    When it pays (random Example-2 networks to t1 = 10, default tolerances, 2 cores): 1,000
+    agents in about 150 s instead of 250 s, 10^4 agents in 1,600 s; 100 agents 4x slower than
+    single-rate. Each part is integrated single-rate, so its fastest agent still sets its
+    step."""
 
     fine: AutoSwitch = AutoSwitch()
     fraction: float = 0.05
