@@ -55,7 +55,9 @@ class Multirate(AbstractSolver):
     When it pays (random Example-2 networks to t1 = 10, default tolerances, 2 cores): 1,000
     agents in about 150 s instead of 250 s, 10^4 agents in 1,600 s; 100 agents 4x slower than
     single-rate. Each part is integrated single-rate, so its fastest agent still sets its
-    step."""
+    step. Smaller parts pay at 10^4 agents: ``fraction=0.01, capacity=0.05`` (about 100
+    agents above the tolerance per coarse step, as the defaults at 1,000) took them to
+    t1 = 10 in 683 s instead of 1,594 s."""
 
     fine: AutoSwitch = AutoSwitch()
     fraction: float = 0.05
