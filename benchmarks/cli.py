@@ -4,8 +4,9 @@ types it, with an empty compile cache.
     python benchmarks/cli.py                        # the paper cases, 5 runs each
     python benchmarks/cli.py --cases example2 --runs 3 --out cli.json
 
-Each run is a new ``python -m``-style process of the installed command (``mascot._cli``) with
-``MASCOT_CACHE_DIR`` set to a new, empty folder and ``--out`` to a new folder; the time runs
+Each run is a new ``python -c`` process that calls the command's entry point
+(``mascot._cli``) with ``MASCOT_CACHE_DIR`` set to a new, empty folder and ``--out`` to a new
+folder; the time runs
 from starting the process to its exit (Python's start-up, the imports, building, compiling,
 the run, the netCDF file and the figures). A run that exits with an error or leaves no
 results stops the benchmark. Then the same command once more on the filled cache

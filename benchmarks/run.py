@@ -521,6 +521,16 @@ def markdown(rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
+def write_json(path: Path, results: dict) -> None:
+    """Write ``results`` to ``path``, replacing it atomically (an interrupted write leaves the
+    file as it was); paths inside the checkout are written relative to it, so the file names
+    no machine."""
+    text = json.dumps(results, indent=1, default=float)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text.replace(json.dumps(str(ROOT) + "/")[1:-1], ""))
+    os.replace(tmp, path)
+
+
 def _orders_only(out_path: Path, quick: bool, cap: float, log) -> int:
     """Measure the compile time per order and put it into ``out_path``, keeping the cases a
     full run wrote there (replaced atomically: an interrupted run leaves the file as it was)."""
@@ -528,10 +538,7 @@ def _orders_only(out_path: Path, quick: bool, cap: float, log) -> int:
     log("compile time by order m (3 agents on a ring)")
     results["compile_by_order"] = compile_by_order(quick, 3 * cap, log)
     results["compile_by_order_measured"] = time.strftime("%Y-%m-%d %H:%M:%S")
-    tmp = out_path.with_suffix(out_path.suffix + ".tmp")
-    text = json.dumps(results, indent=1, default=float)
-    tmp.write_text(text.replace(json.dumps(str(ROOT) + "/")[1:-1], ""))
-    os.replace(tmp, out_path)
+    write_json(out_path, results)
     print()
     print(order_table(results["compile_by_order"]))
     print(f"\nwritten {out_path}")
@@ -613,6 +620,8 @@ def main(argv=None) -> int:
 
 
 def _run(args, quick, cold_runs, reps, cap, ladder, log) -> int:
+    if args.orders_only:
+        return _orders_only(Path(args.out), quick, cap, log)
     command = "python benchmarks/run.py " + " ".join(sys.argv[1:])
     results = {
         "command": command.strip(),
@@ -638,12 +647,8 @@ def _run(args, quick, cold_runs, reps, cap, ladder, log) -> int:
     out_path = Path(args.out)
 
     def save():
-        # paths inside the checkout are written relative to it: the file names no machine
-        text = json.dumps(results, indent=1, default=float)
-        out_path.write_text(text.replace(json.dumps(str(ROOT) + "/")[1:-1], ""))
+        write_json(out_path, results)
 
-    if args.orders_only:
-        return _orders_only(out_path, quick, cap, log)
     for key in args.cases:
         case = CASES[key]
         t1 = case.horizon(quick)
