@@ -28,8 +28,10 @@ from ._solver._multirate import (
 )
 from ._solver._refresh import starting_step
 
-# part sizes: powers of 4 from MIN_PART (a part is padded up to the next one)
-MIN_PART = 16
+# part sizes (a part is padded up to the next one, and each size compiles once): powers of 4
+# from MIN_PART up to QUADRUPLE_MAX, then powers of 2. Small parts cost about the same whatever
+# their size; from a few hundred agents a part's cost grows with its padded size.
+MIN_PART, QUADRUPLE_MAX = 16, 256
 EDGE_BLOCK = 4  # edge slots of a large part per agent (mean in-degree 2 in the benchmark)
 PROGRESS_SECONDS = 0.25
 # Every PROBE_EVERY accepted coarse steps one is taken with the other kind (explicit or
@@ -43,7 +45,7 @@ def part_size(k: int, n: int) -> int:
     """The padded size of a part of ``k`` agents in a network of ``n``."""
     size = MIN_PART
     while size < k:
-        size *= 4
+        size *= 4 if size < QUADRUPLE_MAX else 2
     return min(size, n)
 
 
@@ -156,10 +158,11 @@ def run_multirate(
     )
     costs = (1.0, COST_ROSENBROCK)
     kind, since_probe, rate = 0, 0, 0.0  # 0 explicit, 1 Rosenbrock; rate: step per cost
-    cap = max(MIN_PART, math.ceil(solver.capacity * n))
+    fraction, capacity = solver.shares(n)
+    cap = max(MIN_PART, math.ceil(capacity * n))
     # the step size lets ``fraction`` of the agents through: it is set by the error of the
     # agent at this rank from the smallest (0-based)
-    rank = n - 1 - min(max(1, math.floor(solver.fraction * n)), n - 1)
+    rank = n - 1 - min(max(1, math.floor(fraction * n)), n - 1)
 
     t = float(t0)
     y = jnp.asarray(y0)

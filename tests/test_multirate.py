@@ -88,9 +88,11 @@ def test_hermite_coefficients_reproduce_a_cubic():
         assert np.polyval(c[::-1], th) == pytest.approx(p(t0 + th * h), abs=1e-13)
 
 
-def test_part_sizes_are_powers_of_four_up_to_the_network():
-    assert [part_size(k, 10_000) for k in (1, 16, 17, 64, 65, 300)] == [16, 16, 64, 64, 256, 1024]
-    assert part_size(40, 24) == 24
+def test_part_sizes_are_powers_of_four_then_of_two_up_to_the_network():
+    ks = (1, 16, 17, 64, 65, 256, 257, 300, 513, 3000)
+    sizes = [16, 16, 64, 64, 256, 256, 512, 512, 1024, 4096]
+    assert [part_size(k, 10_000) for k in ks] == sizes
+    assert part_size(40, 24) == 24 and part_size(5000, 6000) == 6000
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +127,8 @@ def test_multirate_takes_fewer_agent_steps(runs):
     "kw, match",
     [
         ({"fraction": 0.3, "capacity": 0.2}, "need 0 < fraction < capacity <= 1"),
-        ({"capacity": 1.5}, "need 0 < fraction < capacity <= 1"),
+        ({"capacity": 1.5}, "capacity must be at most 1, got 1.5"),
+        ({"fraction": 1.0}, "fraction must be below 1"),
         ({"fraction": -0.1}, "fraction must be > 0"),
         ({"halo": 1}, "halo must be True or False"),
         ({"fine": mascot.RosenbrockW()}, "fine must be an AutoSwitch, got RosenbrockW"),
@@ -134,6 +137,28 @@ def test_multirate_takes_fewer_agent_steps(runs):
 def test_bad_settings_are_refused(kw, match):
     with pytest.raises(mascot.MascotError, match=match):
         mascot.Multirate(**kw)
+
+
+@pytest.mark.parametrize(
+    "kw, n, expected",
+    [
+        ({}, 40, (0.05, 0.2)),
+        ({}, 2000, (0.05, 0.2)),
+        ({}, 10_000, (0.01, 0.05)),
+        ({}, 100_000, (0.001, 0.005)),
+        ({"fraction": 0.1}, 10_000, (0.1, 0.4)),
+        ({"fraction": 0.3}, 10_000, (0.3, 1.0)),
+        ({"capacity": 0.1}, 1000, (0.025, 0.1)),
+        ({"capacity": 0.1}, 10_000, (0.01, 0.1)),
+        ({"fraction": 0.02, "capacity": 0.03}, 10_000, (0.02, 0.03)),
+    ],
+)
+def test_default_shares_follow_the_network_size(kw, n, expected):
+    """About 100 agents above the tolerance and parts of at most 500 by default; a share
+    given alone sets the other so that fraction < capacity."""
+    fraction, capacity = mascot.Multirate(**kw).shares(n)
+    assert (fraction, capacity) == pytest.approx(expected)
+    assert 0 < fraction < capacity <= 1
 
 
 def test_agents_of_two_structures_are_refused():
@@ -177,6 +202,17 @@ def test_a_scenario_file_asks_for_multirate_steps():
     assert sc.spec["solver"]["method"] == "multirate"
     again = mascot.scenario_from_text(sc.to_toml())
     assert again.solver == sc.solver
+    assert sc.solver.fraction is None and sc.solver.shares(150) == (0.05, 0.2)
+
+
+def test_a_scenario_file_sets_the_shares():
+    spec = random_example2_spec(150, t1=0.1, seed=0, points=3)
+    spec["solver"] = {"method": "multirate", "fraction": 0.02}
+    sc = mascot.scenario_from_dict(spec)
+    assert (sc.solver.fraction, sc.solver.capacity) == (0.02, None)
+    assert sc.solver.shares(150) == pytest.approx((0.02, 0.08))
+    assert sc.spec["solver"]["fraction"] == 0.02 and "capacity" not in sc.spec["solver"]
+    assert mascot.scenario_from_text(sc.to_toml()).solver == sc.solver
 
 
 def test_ensembles_refuse_multirate_steps():

@@ -33,6 +33,8 @@ CASES = {
     "agents_count": ("agents.count", "is 4 but the graph has n = 3 agents"),
     "solver_method": ("solver.method", "is 'lsoda'; one of auto, rosenbrock, multirate"),
     "solver_explicit": ("solver.explicit", "is 'RK45'; one of DOPRI5, DOP853"),
+    "solver_fraction": ("solver.fraction", "applies to method = 'multirate' only, not 'auto'"),
+    "solver_shares": ("solver", "need 0 < fraction < capacity <= 1, got fraction = 0.3"),
     "nan_gain": ("design.c[0]", "must be finite, got nan"),
     "inf_initial": ("initial.x0[0][0]", "must be finite, got inf"),
     "zero_c": ("design.c[0]", "must be > 0, got 0.0"),

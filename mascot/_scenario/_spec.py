@@ -419,6 +419,10 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
         "jacobian": solver.implicit.jacobian,
         "coupling": solver.implicit.coupling,
     }
+    if isinstance(solver, Multirate):  # the shares given (the others follow n)
+        for key in ("fraction", "capacity"):
+            if getattr(solver, key) is not None:
+                spec["solver"][key] = getattr(solver, key)
     return ResolvedScenario(
         source=source,
         name=name,
@@ -1091,10 +1095,15 @@ def _solver(ctx, data) -> AbstractSolver:
         "coupling": ("auto", "exact", "krylov", "none"),
     }
     methods = ("auto", "rosenbrock", "multirate")
-    _unknown(ctx, s, ("method", "explicit", "rtol", "atol", "max_steps", *choices), "solver")
+    shares = ("fraction", "capacity")
+    keys = ("method", "explicit", "rtol", "atol", "max_steps", *choices, *shares)
+    _unknown(ctx, s, keys, "solver")
     method = s.get("method", "auto")
     if method not in methods:
         ctx.fail("solver.method", f"is {_show(method)}; one of {', '.join(methods)}")
+    for key in shares:
+        if key in s and method != "multirate":
+            ctx.fail(f"solver.{key}", f"applies to method = 'multirate' only, not {_show(method)}")
     explicit = s.get("explicit", "DOP853")
     if explicit not in TABLEAUX:
         ctx.fail("solver.explicit", f"is {_show(explicit)}; one of {', '.join(TABLEAUX)}")
@@ -1121,7 +1130,13 @@ def _solver(ctx, data) -> AbstractSolver:
     if method == "rosenbrock":
         return stiff
     switching = AutoSwitch(stiff=stiff, explicit=explicit)
-    return Multirate(fine=switching) if method == "multirate" else switching
+    if method != "multirate":
+        return switching
+    given = {k: float(_number(ctx, s[k], f"solver.{k}", positive=True)) for k in shares if k in s}
+    try:
+        return Multirate(fine=switching, **given)
+    except MascotError as err:
+        ctx.fail(f"solver.{next(iter(given))}" if len(given) == 1 else "solver", str(err))
 
 
 def _output(ctx, data, t1: float, states: int, n: int, m: int) -> tuple[np.ndarray, dict]:

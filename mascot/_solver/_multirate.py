@@ -36,6 +36,10 @@ from ._rk_tableau import ExplicitTableau
 from ._state import host_initial_state
 from ._switch import AutoSwitch
 
+# default shares of a network of n agents: about DEFAULT_ABOVE agents above the tolerance per
+# coarse step, parts of at most DEFAULT_PART (see Multirate)
+DEFAULT_ABOVE, DEFAULT_PART = 100, 500
+
 
 class Multirate(AbstractSolver):
     """Multirate steps for large networks (see the module docstring of ``_multirate``):
@@ -52,30 +56,58 @@ class Multirate(AbstractSolver):
     other kind, and the kind that allows the longer step per cost goes on. The agents must
     share one structure (one group, as the networks of the scale benchmark do).
 
+    **Shares by default** (``fraction=None``, ``capacity=None``): ``fraction = min(0.05,
+    100/n)`` and ``capacity = min(0.2, 500/n)`` for ``n`` agents, about 100 agents above the
+    tolerance per coarse step and parts of at most 500 (at most 2,000 agents: 0.05 and 0.2).
+    Each part is integrated single-rate, so its fastest agent sets its step and a large part
+    costs more than its size: at 10^4 agents the shares 0.05 and 0.2 took 1,594 s to
+    t1 = 10, and 0.01 and 0.05 took 683 s (single runs side by side). A ``fraction`` given
+    alone sets ``capacity = min(1, 4 fraction)``; a ``capacity`` given alone caps the
+    default ``fraction`` at a quarter of it.
+
     When it pays (random Example-2 networks to t1 = 10, default tolerances, 2 cores): 1,000
-    agents in about 150 s instead of 250 s, 10^4 agents in 1,600 s; 100 agents 4x slower than
-    single-rate. Each part is integrated single-rate, so its fastest agent still sets its
-    step. Smaller parts pay at 10^4 agents: ``fraction=0.01, capacity=0.05`` (about 100
-    agents above the tolerance per coarse step, as the defaults at 1,000) took them to
-    t1 = 10 in 683 s instead of 1,594 s."""
+    agents in about 155 s instead of 250 s, 10^4 agents in about 770 s; 100 agents 4x
+    slower than single-rate."""
 
     fine: AutoSwitch = AutoSwitch()
-    fraction: float = 0.05
-    capacity: float = 0.2
+    fraction: float | None = None
+    capacity: float | None = None
     halo: bool = True
 
     def __check_init__(self):
         if not isinstance(self.fine, AutoSwitch):
             raise MascotError(f"fine must be an AutoSwitch, got {type(self.fine).__name__}")
-        check_tol("fraction", self.fraction)
-        check_tol("capacity", self.capacity)
-        if not self.fraction < self.capacity <= 1.0:
+        for name in ("fraction", "capacity"):
+            value = getattr(self, name)
+            if value is not None:
+                check_tol(name, value)
+                if not value <= 1.0:
+                    raise MascotError(f"{name} must be at most 1, got {value!r}")
+        if self.fraction is not None and self.capacity is not None:
+            if not self.fraction < self.capacity:
+                raise MascotError(
+                    f"need 0 < fraction < capacity <= 1, got fraction = {self.fraction!r}, "
+                    f"capacity = {self.capacity!r}"
+                )
+        elif self.fraction is not None and not self.fraction < 1.0:
             raise MascotError(
-                f"need 0 < fraction < capacity <= 1, got fraction = {self.fraction!r}, "
-                f"capacity = {self.capacity!r}"
+                f"fraction must be below 1 (capacity, not given, is above it), got "
+                f"{self.fraction!r}"
             )
         if not isinstance(self.halo, bool):
             raise MascotError(f"halo must be True or False, got {self.halo!r}")
+
+    def shares(self, n: int) -> tuple[float, float]:
+        """``(fraction, capacity)`` for a network of ``n`` agents (see the class docstring)."""
+        fraction, capacity = self.fraction, self.capacity
+        if fraction is None:
+            fraction = min(0.05, DEFAULT_ABOVE / n)
+            if capacity is not None:
+                fraction = min(fraction, capacity / 4)
+        if capacity is None:
+            by_n = self.fraction is None
+            capacity = min(0.2, DEFAULT_PART / n) if by_n else min(1.0, 4 * fraction)
+        return fraction, capacity
 
     @property
     def tableau(self) -> ExplicitTableau:
