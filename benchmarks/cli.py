@@ -16,7 +16,6 @@ results stops the benchmark. Then the same command once more on the filled cache
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -25,6 +24,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _files import write_json
 
 HERE = Path(__file__).resolve().parent
 CASES = ("example1_s1", "example1_s2", "example2")
@@ -85,11 +86,8 @@ def main() -> None:
         "python": platform.python_version(),
         "rows": rows,
     }
-    path = Path(args.out)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(out, indent=2) + "\n")
-    os.replace(tmp, path)  # no half-written file
-    print(f"written to {path}")
+    write_json(args.out, out)
+    print(f"written to {args.out}")
 
 
 if __name__ == "__main__":

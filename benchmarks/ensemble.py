@@ -15,12 +15,12 @@ choose), as ``mascot ensemble`` does: one worker per core, each with its own bat
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 from pathlib import Path
 
 from _child import run_child
+from _files import write_json
 
 HERE = Path(__file__).resolve().parent
 
@@ -86,7 +86,7 @@ def main() -> None:
             f"{r['peak_rss_mb']:.0f} |",
             flush=True,
         )
-    Path(args.out).write_text(json.dumps({"machine": platform.platform(), "rows": rows}, indent=2))
+    write_json(args.out, {"machine": platform.platform(), "rows": rows})
 
 
 if __name__ == "__main__":

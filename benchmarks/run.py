@@ -35,6 +35,7 @@ ROOT = HERE.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from benchmarks._files import write_json  # noqa: E402
 from benchmarks.cases import CASES, scenario_source  # noqa: E402
 
 CACHE = HERE / ".cache"
@@ -521,16 +522,6 @@ def markdown(rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
-def write_json(path: Path, results: dict) -> None:
-    """Write ``results`` to ``path``, replacing it atomically (an interrupted write leaves the
-    file as it was); paths inside the checkout are written relative to it, so the file names
-    no machine."""
-    text = json.dumps(results, indent=1, default=float)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text.replace(json.dumps(str(ROOT) + "/")[1:-1], ""))
-    os.replace(tmp, path)
-
-
 def _orders_only(out_path: Path, quick: bool, cap: float, log) -> int:
     """Measure the compile time per order and put it into ``out_path``, keeping the cases a
     full run wrote there (replaced atomically: an interrupted run leaves the file as it was)."""
@@ -538,7 +529,7 @@ def _orders_only(out_path: Path, quick: bool, cap: float, log) -> int:
     log("compile time by order m (3 agents on a ring)")
     results["compile_by_order"] = compile_by_order(quick, 3 * cap, log)
     results["compile_by_order_measured"] = time.strftime("%Y-%m-%d %H:%M:%S")
-    write_json(out_path, results)
+    write_json(out_path, results, indent=1, strip=ROOT)
     print()
     print(order_table(results["compile_by_order"]))
     print(f"\nwritten {out_path}")
@@ -647,7 +638,7 @@ def _run(args, quick, cold_runs, reps, cap, ladder, log) -> int:
     out_path = Path(args.out)
 
     def save():
-        write_json(out_path, results)
+        write_json(out_path, results, indent=1, strip=ROOT)
 
     for key in args.cases:
         case = CASES[key]

@@ -18,13 +18,13 @@ agents ran 1.5 times faster on the 2 cores of the reference machine.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 from pathlib import Path
 
 import numpy as np
 from _child import run_child
+from _files import write_json
 
 HERE = Path(__file__).resolve().parent
 
@@ -110,7 +110,7 @@ def main() -> None:
             f"fitted exponent of cost against n: {result['exponent_per_sim_second']:.2f} per "
             f"simulated second, {result['exponent_per_step']:.2f} per step"
         )
-    Path(args.out).write_text(json.dumps(result, indent=2))
+    write_json(args.out, result)
 
 
 if __name__ == "__main__":
