@@ -1101,17 +1101,15 @@ def _solver(ctx, data) -> AbstractSolver:
     method = s.get("method", "auto")
     if method not in methods:
         ctx.fail("solver.method", f"is {_show(method)}; one of {', '.join(methods)}")
-    for key in shares:
-        if key in s and method != "multirate":
-            ctx.fail(f"solver.{key}", f"applies to method = 'multirate' only, not {_show(method)}")
     explicit = s.get("explicit", "DOP853")
     if explicit not in TABLEAUX:
         ctx.fail("solver.explicit", f"is {_show(explicit)}; one of {', '.join(TABLEAUX)}")
-    if "explicit" in s and method == "rosenbrock":
-        ctx.fail(
-            "solver.explicit",
-            f"applies to method = 'auto' or 'multirate' only, not {_show(method)}",
-        )
+    # keys that only some methods read
+    only = {"explicit": ("auto", "multirate"), **{key: ("multirate",) for key in shares}}
+    for key, valid in only.items():
+        if key in s and method not in valid:
+            names = " or ".join(map(repr, valid))
+            ctx.fail(f"solver.{key}", f"applies to method = {names} only, not {_show(method)}")
     kw: dict[str, Any] = {}
     for key in ("rtol", "atol"):
         if key in s:

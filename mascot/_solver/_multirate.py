@@ -99,15 +99,13 @@ class Multirate(AbstractSolver):
 
     def shares(self, n: int) -> tuple[float, float]:
         """``(fraction, capacity)`` for a network of ``n`` agents (see the class docstring)."""
-        fraction, capacity = self.fraction, self.capacity
-        if fraction is None:
-            fraction = min(0.05, DEFAULT_ABOVE / n)
-            if capacity is not None:
-                fraction = min(fraction, capacity / 4)
-        if capacity is None:
-            by_n = self.fraction is None
-            capacity = min(0.2, DEFAULT_PART / n) if by_n else min(1.0, 4 * fraction)
-        return fraction, capacity
+        if self.fraction is None and self.capacity is None:
+            return min(0.05, DEFAULT_ABOVE / n), min(0.2, DEFAULT_PART / n)
+        if self.fraction is None:
+            return min(0.05, DEFAULT_ABOVE / n, self.capacity / 4), self.capacity
+        if self.capacity is None:
+            return self.fraction, min(1.0, 4 * self.fraction)
+        return self.fraction, self.capacity
 
     @property
     def tableau(self) -> ExplicitTableau:
