@@ -34,11 +34,20 @@ from ._solver._refresh import starting_step
 MIN_PART, QUADRUPLE_MAX = 16, 256
 EDGE_BLOCK = 4  # edge slots of a large part per agent (mean in-degree 2 in the benchmark)
 PROGRESS_SECONDS = 0.25
-# Every PROBE_EVERY accepted coarse steps one is taken with the other kind (explicit or
+# Every so many accepted coarse steps one is taken with the other kind (explicit or
 # Rosenbrock); the run goes on with the kind that lets the longer step per unit of cost, a
 # Rosenbrock step counting COST_ROSENBROCK explicit ones (per agent: 8 stages, the Jacobian
-# blocks and their inverses, against 12 field evaluations).
-PROBE_EVERY, COST_ROSENBROCK = 16, 2.5
+# blocks and their inverses, against 12 field evaluations). The interval starts at
+# PROBE_EVERY steps, doubles after each probe that loses, up to PROBE_MAX, and starts again
+# after a switch: a probe costs several steps of the winning kind (a coarse Rosenbrock step of
+# 10^4 agents about 4.5 explicit ones), and at 10^4 agents they had all lost.
+PROBE_EVERY, PROBE_MAX, COST_ROSENBROCK = 16, 256, 2.5
+
+
+def probe_interval(every: int, won: bool) -> int:
+    """The number of accepted coarse steps until the next probe, after a probe that ``won``
+    (the run switched kind) or lost, when the last interval was ``every``."""
+    return PROBE_EVERY if won else min(2 * every, PROBE_MAX)
 
 
 def part_size(k: int, n: int) -> int:
@@ -158,6 +167,7 @@ def run_multirate(
     )
     costs = (1.0, COST_ROSENBROCK)
     kind, since_probe, rate = 0, 0, 0.0  # 0 explicit, 1 Rosenbrock; rate: step per cost
+    every = PROBE_EVERY  # accepted steps between probes
     fraction, capacity = solver.shares(n)
     cap = max(MIN_PART, math.ceil(capacity * n))
     # the step size lets ``fraction`` of the agents through: it is set by the error of the
@@ -188,14 +198,16 @@ def run_multirate(
         hits = t + h >= t_next - 1e-12 * max(1.0, abs(t_next))
         if hits:
             h = t_next - t
-        probe = since_probe >= PROBE_EVERY
+        probe = since_probe >= every
         now = 1 - kind if probe else kind
         if now:
-            y1, e = coarse_rosenbrock(closed, solver, jnp.asarray(t), (y,), jnp.asarray(h))
-            st.rhs_evals += solver.implicit.tableau.stages
+            y1, e, f1, u1 = coarse_rosenbrock(closed, solver, jnp.asarray(t), (y,), jnp.asarray(h))
+            st.rhs_evals += solver.implicit.tableau.stages + 1
             st.jac_evals += 1
         else:
-            y1, e = coarse_step(closed, solver, jnp.asarray(t), (y,), f, jnp.asarray(h), unroll)
+            y1, e, f1, u1 = coarse_step(
+                closed, solver, jnp.asarray(t), (y,), f, jnp.asarray(h), unroll
+            )
             st.rhs_evals += tab.stages
             st.explicit_steps += 1
         e = np.asarray(e)
@@ -209,10 +221,14 @@ def run_multirate(
         lost = False  # a probe of the other kind that does not win leaves the step size
         if probe:  # the kind that lets the longer step per cost goes on
             since_probe = 0
+            # a probe that would send more than the capacity loses (at 10^4 agents every
+            # Rosenbrock probe at the explicit step size did)
+            won = part.size <= cap and factor / costs[now] > rate
+            every = probe_interval(every, won)
             if part.size > cap:
                 st.rejected += 1
                 continue
-            if factor / costs[now] > rate:
+            if won:
                 kind, st.switches = now, st.switches + 1
             else:
                 lost = True
@@ -233,7 +249,7 @@ def run_multirate(
             start = float(np.nanmin(hp)) if np.any(np.isfinite(hp)) else h / 4
             y_new, f_new, u_new, pst, peak_u, peak_x = fine_part(
                 closed, solver, jnp.asarray(idx), links, jnp.asarray(t),
-                jnp.asarray(h), y, f, y1[0], jnp.asarray(min(start, h)),
+                jnp.asarray(h), y, f, y1[0], f1, jnp.asarray(min(start, h)),
                 jnp.asarray(bool(np.any(stiff[part]))), peak_u, peak_x,
             )  # fmt: skip
             got = jax.device_get(
@@ -245,7 +261,7 @@ def run_multirate(
             st.largest_part = max(st.largest_part, int(part.size))
             st.part_steps += int(p_steps)
             st.agent_steps += int(p_steps) * int(part.size)
-            st.rhs_evals += int(p_rhs)
+            st.rhs_evals += int(p_rhs) + 1  # and the field of the merged state
             st.jac_evals += int(p_jac)
             st.switches += int(p_switches)
             if int(status) != RUNNING:
@@ -255,10 +271,8 @@ def run_multirate(
                 break
             h_part[part], stiff[part] = float(p_h), bool(p_stiff)
         else:
-            y_new = y1[0]
-            f_new, u_new = evaluate_field(closed, jnp.asarray(t + h), (y_new,))
+            y_new, f_new, u_new = y1[0], f1, u1
         st.agent_steps += n
-        st.rhs_evals += 1
         t = t_next if hits else t + h
         y, f = y_new, f_new
         peak_u, peak_x = peaks(closed, peak_u, peak_x, (y,), u_new)
@@ -288,4 +302,4 @@ def run_multirate(
     return st
 
 
-__all__ = ["run_multirate", "MultirateState", "part_size"]
+__all__ = ["run_multirate", "MultirateState", "part_size", "probe_interval"]

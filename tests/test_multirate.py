@@ -8,7 +8,7 @@ import pytest
 
 import mascot
 from mascot._cases import random_example2_spec
-from mascot._multirate_run import _Graph, part_size
+from mascot._multirate_run import PROBE_EVERY, PROBE_MAX, _Graph, part_size, probe_interval
 from mascot._network import Forcing
 from mascot._simulate import initial_values
 from mascot._solver._multirate import hermite_coefficients
@@ -95,6 +95,15 @@ def test_part_sizes_are_powers_of_four_then_of_two_up_to_the_network():
     assert part_size(40, 24) == 24 and part_size(5000, 6000) == 6000
 
 
+def test_probes_of_the_other_kind_back_off_while_they_lose():
+    every, seen = PROBE_EVERY, []
+    for _ in range(7):
+        every = probe_interval(every, won=False)
+        seen.append(every)
+    assert seen == [32, 64, 128, 256, 256, 256, 256] and PROBE_MAX == 256
+    assert probe_interval(256, won=True) == probe_interval(64, won=True) == PROBE_EVERY == 16
+
+
 @pytest.fixture(scope="module")
 def runs():
     sc = mascot.scenario_from_dict(random_example2_spec(40, t1=0.4, seed=5, points=9))
@@ -119,7 +128,7 @@ def test_multirate_takes_fewer_agent_steps(runs):
     assert s["parts"] > 0 and 0 < s["largest_part"] <= sc.network.n
     assert s["agent_steps"] < 0.8 * single.stats["accepted_steps"] * sc.network.n
     assert s["solver"].startswith("Multirate(")
-    # both kinds of coarse step were taken: every 16th tries the other kind
+    # both kinds of coarse step were taken: now and then a step tries the other kind
     assert s["steps"] > 16 and 0 < s["explicit_steps"] < s["steps"]
 
 

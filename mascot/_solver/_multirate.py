@@ -52,8 +52,9 @@ class Multirate(AbstractSolver):
     rejected. ``halo`` also sends the agents that hear an agent above the tolerance (their
     coarse step used that agent's coarse output; without it, 1,000 agents to t = 1 ended
     1.5e-6 from the single-rate run in ``x_{i,1}`` instead of 4e-8). The coarse steps are
-    explicit or Rosenbrock steps: every ``PROBE_EVERY`` accepted steps one is taken with the
-    other kind, and the kind that allows the longer step per cost goes on. The agents must
+    explicit or Rosenbrock steps: now and then one is taken with the other kind, and the kind
+    that allows the longer step per cost goes on (the probes come every 16 accepted steps,
+    and half as often after each one that loses, down to one in 256). The agents must
     share one structure (one group, as the networks of the scale benchmark do).
 
     **Shares by default** (``fraction=None``, ``capacity=None``): ``fraction = min(0.05,
@@ -156,10 +157,13 @@ def evaluate_field(problem, t, y):
 
 @eqx.filter_jit
 def coarse_step(problem, solver: Multirate, t, y, f, h, unroll: bool):
-    """One coarse step of size ``h`` for every agent: ``(y_new, errors)`` with each agent's
-    error norm (:func:`agent_errors`, agent order)."""
-    y_new, err, err_low, _, _, _ = attempt(solver.tableau, problem, t, y, f, h, unroll=unroll)
-    return y_new, agent_errors(solver, err, err_low, y, y_new)
+    """One coarse step of size ``h`` for every agent: ``(y_new, errors, f_new, u_new)`` with
+    each agent's error norm (:func:`agent_errors`, agent order) and the field and controls at
+    ``(t + h, y_new)`` (the pair evaluates them for its error estimate)."""
+    y_new, err, err_low, f_new, u_new, _ = attempt(
+        solver.tableau, problem, t, y, f, h, unroll=unroll
+    )
+    return y_new, agent_errors(solver, err, err_low, y, y_new), f_new, u_new
 
 
 class _Point(eqx.Module):
@@ -177,8 +181,8 @@ class _Point(eqx.Module):
 @eqx.filter_jit
 def coarse_rosenbrock(problem, solver: Multirate, t, y, h):
     """One coarse step of ``fine``'s Rosenbrock method for every agent (the per-agent blocks
-    and the neighbour coupling as in a single-rate run): ``(y_new, errors)``, each agent's
-    error norm in agent order."""
+    and the neighbour coupling as in a single-rate run): ``(y_new, errors, f_new, u_new)`` as
+    :func:`coarse_step`'s."""
     ros = solver.implicit
     f, _, jac, f_t, f_s = problem.linearise(t, y, ros.jacobian)
     coupling = _rosenbrock.coupling_mode(ros, problem.n)
@@ -186,7 +190,8 @@ def coarse_rosenbrock(problem, solver: Multirate, t, y, h):
     point = _Point(t=t, y=y, f=f, jac=jac, f_t=f_t, f_s=f_s)
     y_new, err = _rosenbrock.attempt(problem, ros, point, h, coupling, adjacency)
     e = jnp.concatenate([jnp.ravel(r) for r in rms(ros, err, y, y_new)])
-    return y_new, _infinite_where_not_finite(e, y_new)
+    f_new, u_new = field(problem, t + h, y_new)
+    return y_new, _infinite_where_not_finite(e, y_new), f_new, u_new
 
 
 def hermite_coefficients(h, x0, f0, x1, f1):
@@ -210,14 +215,14 @@ def part_state(layouts, t, w, h, stiff):
 
 @eqx.filter_jit
 def fine_part(
-    problem, solver: Multirate, idx, links, t, h, y0, f0, y1, h_part, stiff, peak_u, peak_x
+    problem, solver: Multirate, idx, links, t, h, y0, f0, y1, f1, h_part, stiff, peak_u, peak_x
 ):
     """Integrate the agents ``idx`` again over ``[t, t + h]`` with ``solver.fine``, their
     neighbours outside the part interpolated between the coarse step's ends ``(y0, f0)`` and
-    ``y1`` (one group: ``y0``, ``y1`` are ``(n, W)``). Returns the network's state at
-    ``t + h`` with the part's rows replaced, the field and controls there, the part's final
-    loop state, and the peaks (agent order) with the part's steps taken in."""
-    f1, _ = field(problem, t + h, (y1,))
+    ``(y1, f1)`` (one group: ``y0``, ``y1`` are ``(n, W)``, ``f0``, ``f1`` the fields there).
+    Returns the network's state at ``t + h`` with the part's rows replaced, the field and
+    controls there, the part's final loop state, and the peaks (agent order) with the part's
+    steps taken in."""
     coef = hermite_coefficients(h, y0[:, 0], f0[0][:, 0], y1[:, 0], f1[0][:, 0])
     # the part's own rows zeroed, not subtracted after the sums: their coarse values may be
     # anything, inf and NaN included
