@@ -67,7 +67,7 @@ class Multirate(AbstractSolver):
     default ``fraction`` at a quarter of it.
 
     When it pays (random Example-2 networks to t1 = 10, default tolerances, 2 cores): 1,000
-    agents in about 155 s instead of 250 s, 10^4 agents in about 770 s; 100 agents 4x
+    agents in about 145 s instead of 250 s, 10^4 agents in about 660 s; 100 agents 4x
     slower than single-rate."""
 
     fine: AutoSwitch = AutoSwitch()
