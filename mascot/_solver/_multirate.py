@@ -100,13 +100,15 @@ class Multirate(AbstractSolver):
 
     def shares(self, n: int) -> tuple[float, float]:
         """``(fraction, capacity)`` for a network of ``n`` agents (see the class docstring)."""
-        if self.fraction is None and self.capacity is None:
-            return min(0.05, DEFAULT_ABOVE / n), min(0.2, DEFAULT_PART / n)
-        if self.fraction is None:
-            return min(0.05, DEFAULT_ABOVE / n, self.capacity / 4), self.capacity
-        if self.capacity is None:
+        fraction = min(0.05, DEFAULT_ABOVE / n)  # the defaults
+        capacity = min(0.2, DEFAULT_PART / n)
+        if self.fraction is not None and self.capacity is not None:
+            return self.fraction, self.capacity
+        if self.fraction is not None:
             return self.fraction, min(1.0, 4 * self.fraction)
-        return self.fraction, self.capacity
+        if self.capacity is not None:
+            return min(fraction, self.capacity / 4), self.capacity
+        return fraction, capacity
 
     @property
     def tableau(self) -> ExplicitTableau:
