@@ -75,6 +75,19 @@ def reference(node, env, jitter=None):
     return value if jitter is None else value * (1 + 1e-13 * jitter.choice([-1.0, 1.0]))
 
 
+def _subnormal_inside(node, env) -> bool:
+    """Whether some intermediate value of ``node`` at ``env`` is subnormal: XLA on CPU flushes
+    it to zero (``x1 / (0.001*W)`` at ``W = 2.2e-308`` is 0/0 there), the accepted difference
+    from NumPy that ``_floats`` keeps out of the inputs."""
+    with np.errstate(all="ignore"):
+        for sub in ast.walk(node.body if isinstance(node, ast.Expression) else node):
+            if isinstance(sub, (ast.BinOp, ast.Call, ast.UnaryOp)):
+                value = abs(float(reference(sub, env)))
+                if 0.0 < value < np.finfo(np.float64).tiny:
+                    return True
+    return False
+
+
 def check_against_reference(expr, tree, envs):
     """Evaluates `expr` at every env, with JAX and with NumPy (`Expression.numpy`), and compares
     both with `reference`. (Eager calls: compiling each random expression with `jax.jit` would
@@ -89,6 +102,8 @@ def check_one(expr, tree, env, evaluate):
     values = np.array([env[n] for n in expr.variables])
     got = np.asarray(evaluate(values, np.array([env[n] for n in expr.parameters])))
     env = dict(env, k=0.75, pi=math.pi, e=math.e)
+    if _subnormal_inside(tree, env):
+        return
     with np.errstate(all="ignore"):
         want = reference(tree, env)
         jittered = [reference(tree, env, np.random.default_rng(s)) for s in range(2)]
