@@ -14,9 +14,8 @@ rounding-level change); XLA cannot fold the denominator away (``0 x`` is not 0 f
 ``x = inf``). Where the rewritten function is vmapped over at least ``_trig.MIN_SIZE``
 elements (the agents of a large network, the members of an ensemble), the sine and cosine of
 the whole batch are computed instead by ``_trig``'s vectorised kernels (within 2 units in the
-last place; XLA's own functions for a batch with an element they do not cover), a
-conditional whose result XLA computes once as well. The derivatives go through the same
-rewrite (``d sin = cos dx`` with the rewritten ``cos``), so the Jacobian blocks and the
+last place up to ``|x| = 1.7e9``), whose results are kept as well. The derivatives go through
+the same rewrite (``d sin = cos dx`` with the rewritten ``cos``), so the Jacobian blocks and the
 backstepping's nested derivatives share the values too. Only the CPU backend is rewritten.
 """
 
@@ -48,9 +47,10 @@ def kept(x):
     return x / (1.0 + 0.0 * x)
 
 
-# large float64 arrays by the vectorised kernels, the rest by XLA's functions, kept (``_trig``)
-_fast_sin = _trig.whole_array(_trig.sin_kernel, lambda x: kept(jnp.sin(x)))
-_fast_cos = _trig.whole_array(_trig.cos_kernel, lambda x: kept(jnp.cos(x)))
+# large float64 batches by the vectorised kernels, the rest by XLA's functions (``_trig``),
+# either kept
+_fast_sin = _trig.batch_wide(lambda x: kept(_trig.sin_kernel(x)), lambda x: kept(jnp.sin(x)))
+_fast_cos = _trig.batch_wide(lambda x: kept(_trig.cos_kernel(x)), lambda x: kept(jnp.cos(x)))
 
 
 @jax.custom_jvp

@@ -1,5 +1,5 @@
 """``_trig``: the vectorised sine and cosine, against mpmath's correctly rounded values, and
-the whole-array choice between them and XLA's own functions."""
+the choice between them and XLA's own functions by the size of the whole batch."""
 
 from __future__ import annotations
 
@@ -59,14 +59,45 @@ def test_sine_of_tiny_and_signed_zero_arguments_is_the_argument():
     np.testing.assert_array_equal(np.asarray(jax.jit(_trig.cos_kernel)(jnp.asarray(x))), 1.0)
 
 
-def _has_cond(fn, x) -> bool:
-    return "cond" in str(jax.make_jaxpr(fn)(x))
+def test_beyond_the_limit_the_value_is_the_sine_of_a_nearby_argument():
+    """Between ``LIMIT`` and ``2^45``: within a few units in the last place of ``x``'s own
+    rounding (``|d sin| <= 1``), and every value in [-1, 1]."""
+    x = RNG.choice([-1.0, 1.0], N) * 10.0 ** RNG.uniform(np.log10(_trig.LIMIT), 13.5, N)
+    for kernel, exact in ((_trig.sin_kernel, mpmath.sin), (_trig.cos_kernel, mpmath.cos)):
+        got = np.asarray(jax.jit(kernel)(jnp.asarray(x)))
+        ref = np.array([float(exact(mpmath.mpf(float(v)))) for v in x])
+        assert np.all(np.abs(got - ref) <= 4 * np.spacing(np.abs(x)) + 2 * np.spacing(1.0))
+        assert np.all(np.abs(got) <= 1.0)
+
+
+def test_huge_and_non_finite_arguments():
+    x = jnp.asarray([2.0**55, -3e17, 1e300, -np.finfo(np.float64).max, np.inf, -np.inf, np.nan])
+    s, c = np.asarray(jax.jit(_trig.sin_kernel)(x)), np.asarray(jax.jit(_trig.cos_kernel)(x))
+    np.testing.assert_array_equal(s[:4], 0.0)
+    np.testing.assert_array_equal(c[:4], 1.0)
+    assert np.all(np.isnan(s[4:])) and np.all(np.isnan(c[4:]))
+
+
+def _primitives(jaxpr):
+    """The names of the primitives of ``jaxpr`` and of the jaxprs inside it."""
+    for eqn in jaxpr.eqns:
+        yield eqn.primitive.name
+        for value in eqn.params.values():
+            inner = getattr(value, "jaxpr", value)
+            if hasattr(inner, "eqns"):
+                yield from _primitives(inner)
+
+
+def _uses_xla(fn, x) -> bool:
+    names = set(_primitives(jax.make_jaxpr(fn)(x).jaxpr))
+    assert "custom_vmap_call" in names or "sin" in names or "cos" in names, names
+    return bool(names & {"sin", "cos"})
 
 
 @pytest.mark.parametrize("fn, xla", [(_trig.sin, jnp.sin), (_trig.cos, jnp.cos)])
-def test_large_arrays_within_the_limit_use_the_kernels(fn, xla):
+def test_large_arrays_use_the_kernels(fn, xla):
     x = jnp.asarray(RNG.uniform(-50.0, 50.0, 4 * _trig.MIN_SIZE))
-    assert _has_cond(fn, x)
+    assert not _uses_xla(fn, x)
     got = np.asarray(jax.jit(fn)(x))
     exact = np.asarray(xla(x))
     np.testing.assert_allclose(got, exact, rtol=0, atol=4 * np.spacing(1.0))
@@ -75,33 +106,27 @@ def test_large_arrays_within_the_limit_use_the_kernels(fn, xla):
 
 
 @pytest.mark.parametrize("fn, xla", [(_trig.sin, jnp.sin), (_trig.cos, jnp.cos)])
-@pytest.mark.parametrize("odd", [2.0 * _trig.LIMIT, 1e300, np.inf, -np.inf, np.nan])
-def test_an_array_with_any_element_beyond_the_limit_is_xlas_whole(fn, xla, odd):
-    x = RNG.uniform(-50.0, 50.0, 4 * _trig.MIN_SIZE)
-    x[17] = odd
-    got = np.asarray(jax.jit(fn)(jnp.asarray(x)))
-    np.testing.assert_array_equal(got, np.asarray(jax.jit(xla)(jnp.asarray(x))))
-
-
-@pytest.mark.parametrize("fn, xla", [(_trig.sin, jnp.sin), (_trig.cos, jnp.cos)])
 def test_small_and_single_precision_arrays_are_xlas(fn, xla):
     small = jnp.asarray(RNG.uniform(-50.0, 50.0, _trig.MIN_SIZE - 1))
-    single = small.astype(jnp.float32)
+    single = jnp.asarray(RNG.uniform(-50.0, 50.0, 4 * _trig.MIN_SIZE)).astype(jnp.float32)
     for x in (small, single):
-        assert not _has_cond(fn, x)
+        assert _uses_xla(fn, x)
         np.testing.assert_array_equal(fn(x), xla(x))
 
 
 def test_under_vmap_the_choice_is_made_for_the_whole_batch():
     """A batch of scalars, a batch of batches (members of an ensemble of networks) and an
     unbatched argument inside a vmap give what the function gives on the whole array."""
-    x = jnp.asarray(RNG.uniform(-50.0, 50.0, (8, _trig.MIN_SIZE)))
+    x = jnp.asarray(RNG.uniform(-50.0, 50.0, (8, _trig.MIN_SIZE // 4)))
     whole = jax.jit(_trig.sin)(x)
     np.testing.assert_array_equal(jax.jit(jax.vmap(jax.vmap(_trig.sin)))(x), whole)
     flat = x.ravel()
     np.testing.assert_array_equal(jax.jit(jax.vmap(_trig.sin))(flat), whole.ravel())
-    assert _has_cond(jax.vmap(_trig.sin), flat)
-    # a few scalars each: too small for the kernels, XLA's sine
-    assert not _has_cond(jax.vmap(_trig.sin), flat[:8])
-    fixed = jax.vmap(lambda a: a * _trig.cos(flat), in_axes=0)(jnp.arange(3.0))
-    np.testing.assert_array_equal(fixed, jnp.arange(3.0)[:, None] * jax.jit(_trig.cos)(flat))
+    assert not _uses_xla(jax.vmap(_trig.sin), flat)
+    # each row alone is too small for the kernels
+    assert _uses_xla(jax.vmap(_trig.sin), x[0])
+    # an unbatched argument: the function of it once (fusions may round differently)
+    unbatched = jax.vmap(lambda a: _trig.cos(flat) * a)
+    assert not _uses_xla(unbatched, jnp.arange(3.0))
+    got = jax.jit(unbatched)(jnp.arange(3.0))
+    np.testing.assert_allclose(got, jnp.arange(3.0)[:, None] * jnp.cos(flat), rtol=0, atol=1e-15)
