@@ -11,12 +11,9 @@ denominator is exactly 1 for every finite ``x`` (and NaN where ``x`` is NaN or i
 ``sin(x)`` is), so the values are the same (the field of Example 2 bit for bit; elsewhere XLA
 may contract other products into fused multiply-adds where the fusions now differ, a
 rounding-level change); XLA cannot fold the denominator away (``0 x`` is not 0 for
-``x = inf``). Where the rewritten function is vmapped over at least ``_trig.MIN_SIZE``
-elements (the agents of a large network, the members of an ensemble), the sine and cosine of
-the whole batch are computed instead by ``_trig``'s vectorised kernels (within 2 units in the
-last place up to ``|x| = 1.7e9``), whose results are kept as well. The derivatives go through
-the same rewrite (``d sin = cos dx`` with the rewritten ``cos``), so the Jacobian blocks and the
-backstepping's nested derivatives share the values too. Only the CPU backend is rewritten.
+``x = inf``). The derivatives go through the same rewrite (``d sin = cos dx`` with the
+rewritten ``cos``), so the Jacobian blocks and the backstepping's nested derivatives share the
+values too. Only the CPU backend is rewritten.
 """
 
 from __future__ import annotations
@@ -27,8 +24,6 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-
-from . import _trig
 
 try:  # the jaxpr types, public in jax.extend.core (not in every JAX the requirements allow)
     from jax.extend import core
@@ -47,20 +42,14 @@ def kept(x):
     return x / (1.0 + 0.0 * x)
 
 
-# large float64 batches by the vectorised kernels, the rest by XLA's functions (``_trig``),
-# either kept
-_fast_sin = _trig.batch_wide(lambda x: kept(_trig.sin_kernel(x)), lambda x: kept(jnp.sin(x)))
-_fast_cos = _trig.batch_wide(lambda x: kept(_trig.cos_kernel(x)), lambda x: kept(jnp.cos(x)))
-
-
 @jax.custom_jvp
 def _sin(x):
-    return _fast_sin(x)
+    return kept(jnp.sin(x))
 
 
 @jax.custom_jvp
 def _cos(x):
-    return _fast_cos(x)
+    return kept(jnp.cos(x))
 
 
 @_sin.defjvp

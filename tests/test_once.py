@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from helpers import example2_closed_loop, plain_field
 
-from mascot import _once, _trig
+from mascot import _once
 from mascot._network import _agent_field
 from mascot._once import once
 
@@ -69,21 +69,13 @@ def test_non_finite_arguments_give_what_sin_and_cos_give():
         assert np.all(np.isnan(f(x)))
 
 
-@pytest.mark.parametrize("n", [12, 400])
-def test_the_closed_loop_field_and_its_blocks_are_unchanged(n):
-    """Bit for bit where the sines are XLA's (a small network); within a few roundings where
-    the whole network's sines are ``_trig``'s kernels."""
-    closed, y = example2_closed_loop(n)
+def test_the_closed_loop_field_and_its_blocks_are_unchanged():
+    closed, y = example2_closed_loop()
     t = jnp.asarray(0.7)
     f, u = closed.rhs_and_control(t, y)
     f_plain, u_plain = plain_field(closed, t, y)
-    if n < _trig.MIN_SIZE:
-        np.testing.assert_array_equal(f[0], f_plain[0])
-        np.testing.assert_array_equal(u[0], u_plain[0])
-    else:
-        scale = np.max(np.abs(f_plain[0]), axis=0)  # per state: its terms' size
-        np.testing.assert_allclose(f[0] / scale, f_plain[0] / scale, rtol=0, atol=1e-14)
-        np.testing.assert_allclose(u[0], u_plain[0], rtol=1e-13)
+    np.testing.assert_array_equal(f[0], f_plain[0])
+    np.testing.assert_array_equal(u[0], u_plain[0])
     jac = closed.linearise(t, y)[2][0]
     (g,), s = closed.groups, closed.inputs(t, y)
 
