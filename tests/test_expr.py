@@ -51,41 +51,46 @@ _NP_BINARY = {ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply}
 _NP_BINARY |= {ast.Div: np.divide, ast.Pow: np.power}
 
 
-def reference(node, env, jitter=None):
+def reference(node, env, jitter=None, seen=None):
+    """The value of ``node`` at ``env`` in NumPy (each operation's result scaled by
+    ``1 +- 1e-13`` with a ``jitter`` generator); each operation's result is appended to
+    ``seen``."""
     if isinstance(node, ast.Expression):
         node = node.body
     if isinstance(node, ast.Constant):
         assert type(node.value) in (int, float), f"compiler accepted literal {node.value!r}"
-        return np.float64(node.value)
-    if isinstance(node, ast.Name):
-        return np.float64(env[node.id])
-    if isinstance(node, ast.UnaryOp):
+        value = np.float64(node.value)
+    elif isinstance(node, ast.Name):
+        value = np.float64(env[node.id])
+    elif isinstance(node, ast.UnaryOp):
         assert type(node.op) in (ast.UAdd, ast.USub), f"compiler accepted {node.op}"
-        value = reference(node.operand, env, jitter)
-        return -value if isinstance(node.op, ast.USub) else value
-    if isinstance(node, ast.BinOp):
-        a, b = reference(node.left, env, jitter), reference(node.right, env, jitter)
-        value = _NP_BINARY[type(node.op)](a, b)
-    elif isinstance(node, ast.Call):
-        assert not node.keywords, "compiler accepted keyword arguments"
-        args = [reference(arg, env, jitter) for arg in node.args]
-        value = np.float64(_NP_FUNCTIONS[node.func.id](*args))
+        value = reference(node.operand, env, jitter, seen)
+        value = -value if isinstance(node.op, ast.USub) else value
+        if seen is not None:
+            seen.append(value)
     else:
-        raise AssertionError(f"compiler accepted {ast.dump(node)}")
-    return value if jitter is None else value * (1 + 1e-13 * jitter.choice([-1.0, 1.0]))
+        if isinstance(node, ast.BinOp):
+            a, b = reference(node.left, env, jitter, seen), reference(node.right, env, jitter, seen)
+            value = _NP_BINARY[type(node.op)](a, b)
+        elif isinstance(node, ast.Call):
+            assert not node.keywords, "compiler accepted keyword arguments"
+            args = [reference(arg, env, jitter, seen) for arg in node.args]
+            value = np.float64(_NP_FUNCTIONS[node.func.id](*args))
+        else:
+            raise AssertionError(f"compiler accepted {ast.dump(node)}")
+        if jitter is not None:
+            value = value * (1 + 1e-13 * jitter.choice([-1.0, 1.0]))
+        if seen is not None:
+            seen.append(value)
+    return value
 
 
-def _subnormal_inside(node, env) -> bool:
-    """Whether some intermediate value of ``node`` at ``env`` is subnormal: XLA on CPU flushes
-    it to zero (``x1 / (0.001*W)`` at ``W = 2.2e-308`` is 0/0 there), the accepted difference
-    from NumPy that ``_floats`` keeps out of the inputs."""
-    with np.errstate(all="ignore"):
-        for sub in ast.walk(node.body if isinstance(node, ast.Expression) else node):
-            if isinstance(sub, (ast.BinOp, ast.Call, ast.UnaryOp)):
-                value = abs(float(reference(sub, env)))
-                if 0.0 < value < np.finfo(np.float64).tiny:
-                    return True
-    return False
+def _subnormal(values) -> bool:
+    """Whether one of ``values`` is subnormal: XLA on CPU flushes it to zero
+    (``x1 / (0.001*W)`` at ``W = 2.2e-308`` is 0/0 there), the accepted difference from NumPy
+    that ``_floats`` keeps out of the inputs."""
+    magnitudes = np.abs(np.asarray(values, dtype=np.float64))
+    return bool(np.any((magnitudes > 0.0) & (magnitudes < np.finfo(np.float64).tiny)))
 
 
 def check_against_reference(expr, tree, envs):
@@ -102,10 +107,11 @@ def check_one(expr, tree, env, evaluate):
     values = np.array([env[n] for n in expr.variables])
     got = np.asarray(evaluate(values, np.array([env[n] for n in expr.parameters])))
     env = dict(env, k=0.75, pi=math.pi, e=math.e)
-    if _subnormal_inside(tree, env):
-        return
+    seen: list = []
     with np.errstate(all="ignore"):
-        want = reference(tree, env)
+        want = reference(tree, env, seen=seen)
+        if _subnormal(seen):
+            return
         jittered = [reference(tree, env, np.random.default_rng(s)) for s in range(2)]
     if not all(np.isfinite(jittered)) or not np.isfinite(want):
         if all(not np.isfinite(w) for w in jittered) and not np.isfinite(want):
