@@ -1,7 +1,7 @@
-"""Batched ensembles: ``B`` copies of a network that differ in their initial values (and in
-the root's ``gamma`` that follows from them) or in their agents' parameters, each member with
-its own adaptive step size, integrated in vectorised batches (``_solver._loop.advance_members``)
-that worker threads refill from the waiting members (``_ensemble_pool``)."""
+"""Batched ensembles: `B` copies of a network that differ in their initial values (and in
+the root's `gamma` that follows from them) or in their agents' parameters, each member with
+its own adaptive step size, integrated in vectorised batches (`_solver._loop.advance_members`)
+that worker threads refill from the waiting members (`_ensemble_pool`)."""
 
 from __future__ import annotations
 
@@ -17,13 +17,13 @@ from jaxtyping import ArrayLike
 from ._ensemble_pool import Pool, run_pool
 from ._ensemble_result import EnsembleResult
 from ._errors import MascotError
-from ._network import ClosedLoop, Network, _stack
+from ._groups import stack
+from ._network import ClosedLoop, Network
 from ._result import SimulationResult
+from ._runtime._xla import client_threads
 from ._simulate import checked_solver, initial_values, output_grid
 from ._solver._base import DONE, RUNNING, AbstractSolver
-from ._solver._loop import KINDS
 from ._solver._state import host_initial_state
-from ._xla import client_threads
 
 # members advanced together by one worker
 BATCH = 64
@@ -83,36 +83,42 @@ def simulate_ensemble(
     workers: int | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> EnsembleResult:
-    """Simulate ``B`` members in vectorised batches, compiled once per batch size and kind.
+    """Simulate `B` members in vectorised batches, compiled once per batch size and kind.
 
-    ``x0`` is ``(B, n, m)`` (or ``(n, m)`` shared by all members); ``xi0`` likewise (default
-    ``x0``). ``network`` is one :class:`Network` (then ``members`` may be omitted, ``B`` comes
-    from ``x0``) or ``B`` networks that share graph, order and design and differ in their
-    agents' parameters. Every member has its own step size and its own success flag; a member
-    that diverges stops while the others go on.
+    **Arguments:**
 
-    ``workers`` threads (default: as many as the CPU client runs calls on at once, see
-    ``PJRT_NPROC`` in the README; mascot's default for a library process is 1 and the
-    ``mascot ensemble`` command uses every core) each advance a batch of up to ``batch``
-    members, vectorised, in rounds of a number of steps; between rounds a member that has
-    finished leaves the batch and a waiting member takes its place (``_ensemble_pool``). Rounds
-    of steps, not of simulated time: rounds that ended at common times would make every member
-    wait for the slowest one over each piece (up to twice as many iterations of the vectorised
-    loop, measured). ``progress(t, t1)`` reports the members' mean fraction of ``[t0, t1]``
-    done as a time, a few times a second.
+    - `network`: one [`mascot.Network`][] (then `members` may be omitted: `B` comes from
+      `x0`), or `B` networks that share graph, order and design and differ in their agents'
+      parameters.
+    - `t1`: the end of the runs.
+    - `x0`: the initial plant states, `(B, n, m)` (or `(n, m)` shared by all members).
+    - `members`: `B`.
+    - `xi0`: the reference generators' initial states, shaped like `x0` (default `x0`).
+    - `t0`, `ts`: as for [`mascot.simulate`][].
+    - `solver`: a solver that supports ensembles (default [`mascot.AutoSwitch`][]).
+    - `batch`: the members a worker advances together, vectorised.
+    - `workers`: the worker threads (default: as many as the CPU client runs calls on at
+      once, `PJRT_NPROC`; mascot's default for a library process is 1 and the
+      `mascot ensemble` command uses every core).
+    - `progress`: called as `progress(t, t1)` with the members' mean fraction of `[t0, t1]`
+      done as a time, a few times a second.
 
-    ``solver`` (default :class:`AutoSwitch`, as for :func:`simulate`): each batch takes steps
-    of one kind, since under ``vmap`` both branches of the switch would be computed at every
-    step; a member that switches waits for a batch of the other kind, and a worker changes
-    the kind of its batch where members wait for the other kind (``_ensemble_pool``).
+    **Returns:** an [`mascot.EnsembleResult`][].
+
+    Every member has its own step size and its own success flag; a member that diverges stops
+    while the others go on. Workers advance their batches in rounds of steps (not of simulated
+    time, which would make every member wait for the slowest one over each piece); between
+    rounds a member that has finished leaves the batch and a waiting member takes its place
+    (`_ensemble_pool`). With `AutoSwitch` each batch takes steps of one kind, since under
+    `vmap` both branches of the switch would be computed at every step; a member that
+    switches waits for a batch of the other kind.
     """
-    jax.config.update("jax_enable_x64", True)
     for name, value in (("batch", batch), ("workers", workers)):
         if (name == "batch" or value is not None) and (
             isinstance(value, bool) or not isinstance(value, int) or value < 1
         ):
             raise MascotError(f"{name} must be an integer >= 1, got {value!r}")
-    solver = checked_solver(solver, multirate=False)
+    solver = checked_solver(solver, ensemble=True)
     x0_arr = np.asarray(x0, dtype=float)
     if members is None and isinstance(network, Network):
         if x0_arr.ndim != 3:
@@ -146,14 +152,14 @@ def simulate_ensemble(
         gammas.append(gam)
         xi0_used.append(xi_b)
     base = closed_by_net[id(nets[0])]
-    batched_groups = _stack(groups)
+    batched_groups = stack(groups)
     start = time.perf_counter()
-    stiff = solver.implicit is solver
+    stiff = solver.starts_stiff
     one = [host_initial_state(base.layouts, t0, y, grid, stiff=stiff) for y in states]
     state = jax.tree.map(lambda *rows: np.stack(rows), *one)
     workers = min(workers or client_threads(), B)
     # a switching solver: the members start with explicit steps
-    kinds = (None,) if solver.implicit is solver else KINDS
+    kinds = solver.kinds
     slots = min(batch, math.ceil(B / workers))
     pool = Pool(state, batched_groups, t0, t1, kinds)
     run_pool(base, solver, pool, slots=slots, workers=workers, progress=progress)
@@ -163,9 +169,7 @@ def simulate_ensemble(
     for b in range(B):
         st = jax.tree.map(lambda a, b=b: a[b], state)
         status = int(st.status)
-        closed_b = eqx.tree_at(
-            lambda c: c.groups, base, jax.tree.map(lambda a, b=b: a[b], batched_groups)
-        )
+        closed_b = base.with_groups(jax.tree.map(lambda a, b=b: a[b], batched_groups))
         results.append(
             SimulationResult.from_loop(
                 network=nets[b],

@@ -1,8 +1,7 @@
 """A worker's batch of ensemble members, kept as NumPy arrays between rounds.
 
-Taking and putting rows of varying counts as JAX operations would compile each new shape (a
-few hundred milliseconds a round, measured: 148 s of a 256-member run); NumPy does it in
-place, and the compiled loop takes the arrays as they are."""
+Taking and putting rows of varying counts as JAX operations would compile each new shape;
+NumPy does it in place, and the compiled loop takes the arrays as they are."""
 
 from __future__ import annotations
 
@@ -12,7 +11,7 @@ import numpy as np
 
 
 def host(tree):
-    """``tree`` with writable NumPy arrays for its arrays."""
+    """`tree` with writable NumPy arrays for its arrays."""
     return jax.tree.map(lambda a: np.array(a) if eqx.is_array(a) else a, tree)
 
 
@@ -21,7 +20,7 @@ def take(tree, idx):
 
 
 def put(tree, idx, part) -> None:
-    """Write ``part`` into the rows ``idx`` of ``tree`` (NumPy arrays), in place."""
+    """Write `part` into the rows `idx` of `tree` (NumPy arrays), in place."""
     for a, p in zip(jax.tree.leaves(tree), jax.tree.leaves(part), strict=True):
         a[idx] = p
 
@@ -32,8 +31,8 @@ def join(parts):
 
 class Batch:
     """A worker's batch: every slot's state and parameters (NumPy), and the member in it (-1:
-    an empty slot, whose state is not running). Starts empty, from a ``filler`` state and
-    parameters of the batch's size (``Pool.filler``)."""
+    an empty slot, whose state is not running). Starts empty, from a `filler` state and
+    parameters of the batch's size (`Pool.filler`)."""
 
     def __init__(self, state, groups, rows: tuple | None = None):
         self.state, self.groups = state, groups
@@ -46,7 +45,7 @@ class Batch:
         return self.members.size
 
     def insert(self, items: list) -> None:
-        """Put ``(members, state, groups)`` parts into empty slots."""
+        """Put `(members, state, groups)` parts into empty slots."""
         if not items:
             return
         members = np.concatenate([m for m, _, _ in items])
@@ -56,13 +55,13 @@ class Batch:
         self.members[at] = members
 
     def remove(self, rows: np.ndarray) -> tuple:
-        """The ``(members, state, groups)`` of the slots ``rows``, which become empty."""
+        """The `(members, state, groups)` of the slots `rows`, which become empty."""
         out = (self.members[rows], take(self.state, rows), take(self.groups, rows))
         self.members[rows] = -1
         return out
 
     def resized(self, state, groups) -> Batch:
-        """This batch's members in a batch of another size (its empty ``state``, ``groups``)."""
+        """This batch's members in a batch of another size (its empty `state`, `groups`)."""
         return Batch(state, groups, self.remove(np.flatnonzero(self.members >= 0)))
 
 

@@ -1,21 +1,21 @@
 """Scheduling an ensemble's members onto working batches.
 
-Each worker (a thread) advances one batch of ``slots`` members in rounds of steps
-(``_solver._loop.advance_members``, vectorised over the batch). Between rounds, a member that
+Each worker (a thread) advances one batch of `slots` members in rounds of steps
+(`_solver._loop.advance_members`, vectorised over the batch). Between rounds, a member that
 has finished leaves its slot and a waiting member takes it, so a batch stays full while members
 wait: the vectorised loop costs as much for a finished member as for a running one, and the
-members' step counts differ about twofold (Example 2 at t1 = 30: 3,600 to 8,800 steps). Where
+members' step counts differ widely. Where
 fewer members run and wait than a quarter of a batch, the batch goes on at a quarter of its
 size (each size compiles the loop once more).
 
-With :class:`AutoSwitch`, a batch takes steps of one kind at a time (``kind="explicit"`` or
-``"implicit"``): under ``vmap`` both branches of a switch would be computed at every step. A
+With `AutoSwitch`, a batch takes steps of one kind at a time (`kind="explicit"` or
+`"implicit"`): under `vmap` both branches of a switch would be computed at every step. A
 member whose loop switches kind leaves its batch and waits for a batch of the other kind, and
-a worker changes the kind of its batch as members wait (:meth:`Pool.choose`); its members
+a worker changes the kind of its batch as members wait (`Pool.choose`); its members
 then wait for another worker of their kind. The members start with explicit steps.
 
 XLA runs a compiled call with the interpreter lock released, so the workers run at once where
-the CPU client has a thread for each (``PJRT_NPROC``)."""
+the CPU client has a thread for each (`PJRT_NPROC`)."""
 
 from __future__ import annotations
 
@@ -31,13 +31,13 @@ import numpy as np
 
 from ._ensemble_batch import Batch, host, join
 from ._ensemble_batch import take as take_rows
-from ._simulate import FIRST_ROUND_STEPS, MAX_ROUND_STEPS
 from ._solver._base import DONE
-from ._solver._loop import KINDS, advance_members, unfinished
+from ._solver._driver import FIRST_ROUND_STEPS, MAX_ROUND_STEPS
+from ._solver._loop import KINDS, advance_members
+from ._solver._state import unfinished
 
 # A batch of fewer members is not made smaller; a smaller one has a quarter of the size
-# (64 -> 16; a further size of 4 cost more compilation than it saved: 1,000 members 173 s
-# instead of 168 s).
+# (64 -> 16; each size compiles the loop once more).
 COMPACT_MIN = 32
 # How often the progress display is updated while the workers run, in seconds.
 PROGRESS_SECONDS = 0.25
@@ -47,14 +47,14 @@ ROUND_SECONDS = 0.25
 
 @eqx.filter_jit
 def _advance_all(closed, solver, groups, state, t_end, step_limit, kind):
-    """Advance every member towards ``t_end`` until its step count reaches ``step_limit`` (one
-    per member), with steps of ``kind``; members that stopped stay where they are."""
+    """Advance every member towards `t_end` until its step count reaches `step_limit` (one
+    per member), with steps of `kind`; members that stopped stay where they are."""
     return advance_members(closed, solver, groups, state, t_end, step_limit, kind)
 
 
 class Pool:
-    """The members waiting to start, those waiting for a slot of a kind (``(members, state,
-    groups)`` parts, one row per member), the states of those that have finished, and
+    """The members waiting to start, those waiting for a slot of a kind (`(members, state,
+    groups)` parts, one row per member), the states of those that have finished, and
     everyone's progress; shared by the workers (every method holds the lock)."""
 
     def __init__(self, state, groups, t0: float, t1: float, kinds: tuple):
@@ -74,14 +74,14 @@ class Pool:
         self.compiling = {kind: threading.Lock() for kind in kinds}
 
     def filler(self, slots: int):
-        """A batch of ``slots`` copies of member 1, marked as not running (empty slots)."""
+        """A batch of `slots` copies of member 1, marked as not running (empty slots)."""
         idx = np.zeros(slots, int)
         batch = take_rows(self.state, idx)
         batch.status[:] = DONE
         return batch, take_rows(self.groups, idx)
 
     def take(self, kind, k: int) -> list:
-        """Up to ``k`` members for slots of ``kind``, as ``(members, state, groups)`` parts:
+        """Up to `k` members for slots of `kind`, as `(members, state, groups)` parts:
         those waiting for such a slot, then, for the kind the members start with, new ones."""
         with self.lock:
             queue, items, n = self.waiting[kind], [], 0
@@ -116,7 +116,7 @@ class Pool:
             self.arrived.notify_all()
 
     def choose(self, kind, running: int, slots: int):
-        """The kind of steps a worker of ``slots`` with ``running`` members of ``kind`` takes
+        """The kind of steps a worker of `slots` with `running` members of `kind` takes
         next: the implicit kind once a batch's worth of members waits for it (the members
         further on first), the explicit kind again once the worker's implicit members and
         those waiting for them would fill less than half a batch while a batch's worth waits
@@ -130,7 +130,7 @@ class Pool:
         return kind
 
     def queued(self, kind) -> int:
-        """The members waiting for a slot of ``kind`` (new ones included)."""
+        """The members waiting for a slot of `kind` (new ones included)."""
         with self.lock:
             n = sum(m.size for m, _, _ in self.waiting[kind])
             return n + (self.size - self.fresh if kind == self.kinds[0] else 0)
@@ -155,7 +155,7 @@ class Pool:
             self.t[members] = t
 
     def fraction(self) -> float:
-        """The members' mean fraction of ``[t0, t1]`` done (a member that stopped counts as
+        """The members' mean fraction of `[t0, t1]` done (a member that stopped counts as
         done)."""
         with self.lock:
             span = max(self.t1 - self.t0, 1e-300)
@@ -171,7 +171,7 @@ class Pool:
 
 
 def _next_round(steps: int, seconds: float) -> int:
-    """The steps of a worker's next round: rounds of ``ROUND_SECONDS`` to twice that (a
+    """The steps of a worker's next round: rounds of `ROUND_SECONDS` to twice that (a
     member that finishes early in a round waits for its end)."""
     if seconds < ROUND_SECONDS:
         return min(2 * steps, MAX_ROUND_STEPS)
@@ -179,7 +179,7 @@ def _next_round(steps: int, seconds: float) -> int:
 
 
 def _sizes(slots: int) -> list[int]:
-    """The batch sizes a worker of ``slots`` uses, largest first."""
+    """The batch sizes a worker of `slots` uses, largest first."""
     sizes = [slots]
     while sizes[-1] >= COMPACT_MIN:
         sizes.append(sizes[-1] // 4)
@@ -187,8 +187,8 @@ def _sizes(slots: int) -> list[int]:
 
 
 def work(base, solver, pool: Pool, t_end, slots: int, compiles) -> None:
-    """One worker: a batch of ``slots`` members, refilled from ``pool`` until every member has
-    finished (see the module docstring). ``compiles``: the kind of steps whose loop this
+    """One worker: a batch of `slots` members, refilled from `pool` until every member has
+    finished (see the module docstring). `compiles`: the kind of steps whose loop this
     worker compiles first (by a call in which no member runs), or None; a worker waits for the
     compilation of a kind before its first round of that kind."""
     kind = pool.kinds[0]
@@ -254,8 +254,8 @@ def run_pool(
     workers: int,
     progress: Callable[[float, float], None] | None,
 ) -> None:
-    """Advance every member of ``pool`` to its end on ``workers`` threads of ``slots`` members
-    each (worker ``i`` compiles the loop of kind ``i`` first, so that the kinds compile at
+    """Advance every member of `pool` to its end on `workers` threads of `slots` members
+    each (worker `i` compiles the loop of kind `i` first, so that the kinds compile at
     once). A worker's error stops the others and is raised here, as is an interrupt."""
     t_end = jnp.asarray(pool.t1)
     t0, t1 = pool.t0, pool.t1

@@ -1,5 +1,5 @@
-"""The outcome of an ensemble: one :class:`SimulationResult` per member, per-member success
-flags and metrics, a summary over members and a Dataset with a ``member`` dimension."""
+"""The outcome of an ensemble: one `SimulationResult` per member, per-member success
+flags and metrics, a summary over members and a Dataset with a `member` dimension."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def _quantiles(values: np.ndarray, qs) -> dict[str, float | None]:
 
 @dataclasses.dataclass(frozen=True)
 class EnsembleResult:
-    """``members[b]`` is member ``b + 1``'s full :class:`SimulationResult`; the arrays below are
+    """`members[b]` is member `b + 1`'s full `SimulationResult`; the arrays below are
     indexed by member. A member's trajectory ends (NaN afterwards) where it stopped."""
 
     members: tuple[SimulationResult, ...]
@@ -41,7 +41,7 @@ class EnsembleResult:
 
     @property
     def complete(self) -> np.ndarray:
-        """``(B,)`` True where the member reached ``t1``."""
+        """`(B,)` True where the member reached `t1`."""
         return np.array([r.complete for r in self.members])
 
     @property
@@ -58,17 +58,17 @@ class EnsembleResult:
 
     @property
     def spread(self) -> np.ndarray:
-        """``(B, T)``: ``max_ij |y_i - y_j|`` of each member on the output grid."""
+        """`(B, T)`: `max_ij |y_i - y_j|` of each member on the output grid."""
         return self._padded(lambda r: r.spread)
 
     @property
     def final_spread(self) -> np.ndarray:
-        """``(B,)``: the spread at the last output time each member reached (NaN if none)."""
+        """`(B,)`: the spread at the last output time each member reached (NaN if none)."""
         return np.array([r.spread[-1] if r.ts.size else np.nan for r in self.members])
 
     @property
     def peak_abs_u(self) -> np.ndarray:
-        """``(B,)``: ``max_i |u_i|`` over every accepted step of each member."""
+        """`(B,)`: `max_i |u_i|` over every accepted step of each member."""
         return np.array([float(np.max(r.peak_u)) for r in self.members])
 
     @property
@@ -76,7 +76,7 @@ class EnsembleResult:
         return np.array([r.stats["accepted_steps"] for r in self.members])
 
     def settling_times(self, rel_band: float = 0.01) -> np.ndarray:
-        """``(B,)``: when each member's spread stays below ``rel_band`` of its initial value
+        """`(B,)`: when each member's spread stays below `rel_band` of its initial value
         (NaN when it never does)."""
         out = []
         for r in self.members:
@@ -86,7 +86,7 @@ class EnsembleResult:
 
     def summary(self, quantiles=QUANTILES) -> dict[str, Any]:
         """Success rate and quantiles over members of final spread, settling time, peak
-        ``|u|`` and steps (quantiles over the members that completed)."""
+        `|u|` and steps (quantiles over the members that completed)."""
         ok = self.complete
         failed = [
             {"member": b + 1, "message": r.message}
@@ -106,15 +106,14 @@ class EnsembleResult:
         }
 
     def to_xarray(self) -> xr.Dataset:
-        """Every member's :meth:`SimulationResult.to_xarray` stacked along a ``member``
-        dimension (1..B), with per-member ``complete``, ``t_final``, ``steps``,
-        ``final_spread``, ``settling_time``, ``peak_abs_u`` and ``x0``."""
+        """Every member's `SimulationResult.to_xarray` stacked along a `member`
+        dimension (1..B), with per-member `complete`, `t_final`, `steps`,
+        `final_spread`, `settling_time`, `peak_abs_u` and `x0`."""
         import xarray as xr
 
         T = self.ts.size
-        # each member's arrays, padded to T output times, stacked, instead of a Dataset per
-        # member and their concatenation (200 members of Example 2 on 301 output times:
-        # 0.8 s -> 0.5 s, the first conversion in a process 1.9 s -> 1.2 s)
+        # each member's arrays, padded to T output times, stacked (one Dataset, not one per
+        # member and their concatenation)
         per = [r.variables(T) for r in self.members]
         data = xr.Dataset(
             {

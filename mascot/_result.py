@@ -11,7 +11,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._compile import Background
 from ._network import ClosedLoop, Network
 from ._solver._base import DONE, STATUS_TEXT
 
@@ -20,43 +19,15 @@ if TYPE_CHECKING:  # xarray loads on the first conversion
 
 
 @eqx.filter_jit
-def _signals_on_grid(closed: ClosedLoop, ts, states):
+def signals_on_grid(closed: ClosedLoop, ts, states):
+    """Every agent's `ControlSignals` (per group) at the times `ts` and states `states`."""
     return jax.vmap(closed.signals)(ts, states)
-
-
-_warmed: set = set()
-
-
-def warm_signals(closed: ClosedLoop, n_times: int, y: tuple[jax.Array, ...]) -> Background | None:
-    """Compile the controller signals of :meth:`SimulationResult.to_xarray` for a run with
-    ``n_times`` output times and states shaped like ``y``, by a call on zeros on a thread
-    (while the run goes on: about 0.6 s for the paper's cases; :func:`simulate` joins it
-    before it returns). Its errors are dropped: the real call repeats the work and reports
-    them. None when this structure and these shapes were warmed before in the process (the
-    call on zeros would only take CPU from the run: 0.04 s of a 0.04 s run of 100 agents)."""
-    leaves, structure = jax.tree.flatten(closed)
-    key = (
-        structure,
-        tuple((np.shape(a), str(getattr(a, "dtype", type(a).__name__))) for a in leaves),
-        n_times,
-        tuple((a.shape, a.dtype) for a in y),
-    )
-    if key in _warmed:
-        return None
-    _warmed.add(key)
-    ts = jnp.zeros(n_times)
-    states = tuple(jnp.zeros((n_times,) + a.shape, a.dtype) for a in y)
-    warmup = Background(
-        "mascot-compile-signals", _signals_on_grid, closed, ts, states, reraise=False
-    )
-    warmup.start()
-    return warmup
 
 
 @dataclasses.dataclass(frozen=True)
 class SimulationResult:
-    """States of every agent on the output grid ``ts`` (up to where the run got), with solver
-    statistics. ``complete`` is False when the run diverged; ``message`` says where and why."""
+    """States of every agent on the output grid `ts` (up to where the run got), with solver
+    statistics. `complete` is False when the run diverged; `message` says where and why."""
 
     network: Network
     closed: ClosedLoop
@@ -134,7 +105,7 @@ class SimulationResult:
     # -- agent-ordered views ------------------------------------------------------------
 
     def _gather(self, pick) -> np.ndarray:
-        """Agent-ordered ``(T, n, ...)`` array from ``pick(layout, group_states)``."""
+        """Agent-ordered `(T, n, ...)` array from `pick(layout, group_states)`."""
         parts = [pick(g.layout, w) for g, w in zip(self.closed.groups, self.states, strict=True)]
         shape = (self.ts.size, self.network.n) + parts[0].shape[2:]
         out = np.full(shape, np.nan)
@@ -144,26 +115,26 @@ class SimulationResult:
 
     @property
     def x(self) -> np.ndarray:
-        """Plant states ``x`` of shape ``(T, n, m)``."""
+        """Plant states `x` of shape `(T, n, m)`."""
         return self._gather(lambda lay, w: w[..., lay.x])
 
     @property
     def y(self) -> np.ndarray:
-        """Outputs ``y_i = x_{i,1}``, shape ``(T, n)``."""
+        """Outputs `y_i = x_{i,1}`, shape `(T, n)`."""
         return self.x[..., 0]
 
     @property
     def spread(self) -> np.ndarray:
-        """``max_ij |y_i - y_j|`` on the output grid, shape ``(T,)``."""
+        """`max_ij |y_i - y_j|` on the output grid, shape `(T,)`."""
         y = self.y
         return y.max(axis=1) - y.min(axis=1) if y.size else np.zeros(0)
 
     def variables(self, times: int | None = None) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
-        """Every signal of :meth:`to_xarray` as ``(dims, values)``, on the output times
-        reached, or on ``times`` output times with NaN after the last one reached (an
+        """Every signal of `to_xarray` as `(dims, values)`, on the output times
+        reached, or on `times` output times with NaN after the last one reached (an
         ensemble stacks its members' variables)."""
         n, m, T = self.network.n, self.network.m, self.ts.size
-        sigs = _signals_on_grid(
+        sigs = signals_on_grid(
             self.closed, jnp.asarray(self.ts), tuple(map(jnp.asarray, self.states))
         )
         q = self.theta_size
@@ -207,12 +178,12 @@ class SimulationResult:
 
     @property
     def theta_size(self) -> int:
-        """The length of the ``theta`` axis: the largest ``theta_hat_{i,l}`` (at least 1)."""
+        """The length of the `theta` axis: the largest `theta_hat_{i,l}` (at least 1)."""
         return max(1, max(g.layout.max_theta_dim for g in self.closed.groups))
 
     def coords(self, ts: np.ndarray | None = None) -> dict[str, tuple]:
-        """The coordinates ``time`` (``ts``, default this run's), ``agent``, ``step``,
-        ``theta`` of :meth:`to_xarray`."""
+        """The coordinates `time` (`ts`, default this run's), `agent`, `step`,
+        `theta` of `to_xarray`."""
         n, m = self.network.n, self.network.m
         return {
             "time": ("time", self.ts if ts is None else ts, {"units": "s", "long_name": "time"}),
@@ -222,8 +193,8 @@ class SimulationResult:
         }
 
     def to_xarray(self) -> xr.Dataset:
-        """Every signal on the output grid as an :class:`xarray.Dataset` with coordinates
-        ``time``, ``agent`` (1..n), ``step`` (1..m) and ``theta`` (1..q)."""
+        """Every signal on the output grid as an `xarray.Dataset` with coordinates
+        `time`, `agent` (1..n), `step` (1..m) and `theta` (1..q)."""
         import xarray as xr
 
         ds = xr.Dataset(self.variables(), coords=self.coords())
@@ -242,8 +213,8 @@ class SimulationResult:
 DESCRIPTIONS = {
     "x": "plant state x_{i,l} (eq. (1))",
     "xi": "reference-generator state xi_{i,l} (eq. (2))",
-    "z": "error z_{i,l} (eq. (5))",
-    "alpha": "virtual control alpha_{i,l}; alpha_{i,m} = u_i (eqs. (3), (7))",
+    "z": "error z_{i,l} (eq. (3))",
+    "alpha": "virtual control alpha_{i,l}; alpha_{i,m} = u_i (eqs. (5), (10))",
     "k": "Nussbaum argument k_{i,l} (NaN at known-gain steps)",
     "nussbaum": "Nussbaum gain N(k_{i,l})",
     "zeta": "robust-term estimate zeta_{i,l}",
@@ -254,7 +225,7 @@ DESCRIPTIONS = {
 
 
 def describe(ds: xr.Dataset) -> None:
-    """Give the signals of ``ds`` their ``long_name`` (:data:`DESCRIPTIONS`), in place."""
+    """Give the signals of `ds` their `long_name` (`DESCRIPTIONS`), in place."""
     for name, text in DESCRIPTIONS.items():
         if name in ds:
             ds[name].attrs["long_name"] = text

@@ -1,4 +1,4 @@
-"""Integrate a network's closed loop from given initial values: :func:`simulate`."""
+"""Integrate a network's closed loop from given initial values: `simulate`."""
 
 from __future__ import annotations
 
@@ -6,19 +6,15 @@ import time
 from collections.abc import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
-from ._compile import compile_other_kind
-from ._compile import compiled_advance as _advance
 from ._errors import DivergenceError, MascotError
-from ._multirate_run import MultirateState, run_multirate
 from ._network import ClosedLoop, Network
-from ._result import SimulationResult, warm_signals
+from ._result import SimulationResult, signals_on_grid
+from ._runtime._compile import Background
 from ._solver._base import DONE, RUNNING, STATUS_TEXT, AbstractSolver
-from ._solver._loop import KINDS
-from ._solver._multirate import Multirate
-from ._solver._state import initial_state, unfinished_on_host
 from ._solver._switch import AutoSwitch
 
 
@@ -41,7 +37,7 @@ def _matrix(name: str, value, shape: tuple[int, int]) -> np.ndarray:
 
 
 def output_grid(t0: float, t1: float, ts: ArrayLike | None) -> np.ndarray:
-    """The output times: ``ts`` validated, or a default grid of 20 points per second."""
+    """The output times: `ts` validated, or a default grid of 20 points per second."""
     if not (np.isfinite(t0) and np.isfinite(t1)) or not t1 > t0:
         raise MascotError(f"t1 must be a finite time after t0 = {t0}, got t1 = {t1}")
     if ts is None:
@@ -61,31 +57,47 @@ def output_grid(t0: float, t1: float, ts: ArrayLike | None) -> np.ndarray:
     return grid
 
 
-def checked_solver(solver: AbstractSolver | None, *, multirate: bool = True) -> AbstractSolver:
-    """The solver to use (default :class:`AutoSwitch`); ``multirate=False`` (ensembles)
-    refuses :class:`Multirate`."""
+def checked_solver(solver: AbstractSolver | None, *, ensemble: bool = False) -> AbstractSolver:
+    """The solver to use (default [`mascot.AutoSwitch`][]); `ensemble=True` refuses a solver
+    that does not support ensembles ([`mascot.Multirate`][])."""
     solver = AutoSwitch() if solver is None else solver
-    valid = "an AutoSwitch, a RosenbrockW" + (" or a Multirate" if multirate else "")
+    valid = "an AutoSwitch, a RosenbrockW" + ("" if ensemble else " or a Multirate")
     if not isinstance(solver, AbstractSolver):
         raise MascotError(f"solver must be {valid}, got {type(solver).__name__}")
-    if isinstance(solver, Multirate) and not multirate:
+    if ensemble and not solver.supports_ensembles:
         raise MascotError(
-            "solver Multirate is for single large networks; an ensemble's members take "
-            f"single-rate steps: give {valid}"
+            f"solver {type(solver).__name__} is for single large networks; an ensemble's "
+            f"members take single-rate steps: give {valid}"
         )
     return solver
 
 
-# A run advances in rounds of steps, not of simulated time (a round that ended at a fixed time
-# would cut a step short there, and in an ensemble make every member wait for the slowest one
-# over each piece). The first round takes FIRST_ROUND_STEPS steps; a round that took less than
-# ROUND_SECONDS doubles the next one, up to MAX_ROUND_STEPS. Progress is reported after each.
-FIRST_ROUND_STEPS, MAX_ROUND_STEPS, ROUND_SECONDS = 64, 1 << 16, 1.0
+_warmed: set = set()
 
 
-def next_round(steps: int, seconds: float) -> int:
-    """The length of the round after one of ``steps`` steps that took ``seconds``."""
-    return min(2 * steps, MAX_ROUND_STEPS) if seconds < ROUND_SECONDS else steps
+def warm_signals(closed: ClosedLoop, n_times: int, y: tuple) -> Background | None:
+    """Compile the controller signals of `SimulationResult.to_xarray` for a run with
+    `n_times` output times and states shaped like `y`, by a call on zeros on a thread (while
+    the run goes on; `simulate` joins it before it returns). Its errors are dropped: the real
+    call repeats the work and reports them. None when this structure and these shapes were
+    warmed before in the process."""
+    leaves, structure = jax.tree.flatten(closed)
+    key = (
+        structure,
+        tuple((np.shape(a), str(getattr(a, "dtype", type(a).__name__))) for a in leaves),
+        n_times,
+        tuple((a.shape, a.dtype) for a in y),
+    )
+    if key in _warmed:
+        return None
+    _warmed.add(key)
+    ts = jnp.zeros(n_times)
+    states = tuple(jnp.zeros((n_times,) + a.shape, a.dtype) for a in y)
+    warmup = Background(
+        "mascot-compile-signals", signals_on_grid, closed, ts, states, reraise=False
+    )
+    warmup.start()
+    return warmup
 
 
 def initial_values(
@@ -98,12 +110,12 @@ def initial_values(
     theta_hat0: ArrayLike | None = None,
     closed: ClosedLoop | None = None,
 ) -> tuple[np.ndarray, np.ndarray, ClosedLoop, tuple[np.ndarray, ...]]:
-    """The closed-loop initial state per group, the ``gamma_i`` and the agent-ordered ``xi0``.
+    """The closed-loop initial state per group, the `gamma_i` and the agent-ordered `xi0`.
 
-    ``x0`` and ``xi0`` are ``(n, m)``; ``xi0`` defaults to ``x0`` (``z_1(0) = 0``), and a root
-    agent's ``xi`` is always ``[gamma, 0, ..., 0]``. ``k0``, ``zeta0`` (``(n, m)``) and
-    ``theta_hat0`` (``(n, m, q)``, padded) default to zero. ``closed`` reuses an existing closed
-    loop of the same network (its structure only: the caller sets its ``gamma``)."""
+    `x0` and `xi0` are `(n, m)`; `xi0` defaults to `x0` (`z_1(0) = 0`), and a root
+    agent's `xi` is always `[gamma, 0, ..., 0]`. `k0`, `zeta0` (`(n, m)`) and
+    `theta_hat0` (`(n, m, q)`, padded) default to zero. `closed` reuses an existing closed
+    loop of the same network (its structure only: the caller sets its `gamma`)."""
     n, m = network.n, network.m
     x0 = _matrix("x0", x0, (n, m))
     xi0 = x0.copy() if xi0 is None else _matrix("xi0", xi0, (n, m))
@@ -153,18 +165,25 @@ def simulate(
     progress: Callable[[float, float], None] | None = None,
     throw: bool = True,
 ) -> SimulationResult:
-    """Simulate the closed loop of ``network`` on ``[t0, t1]``.
+    """Simulate the closed loop of `network` on `[t0, t1]`.
 
-    **Arguments:** ``x0`` (``(n, m)``) initial plant states; ``xi0``, ``k0``, ``zeta0``,
-    ``theta_hat0`` controller initial states (see :func:`initial_values`); ``ts`` the output times
-    (default: 20 per second); ``solver`` (default :class:`AutoSwitch`); ``progress(t, t1)`` is
-    called as the run advances; ``throw`` raises :class:`DivergenceError` (carrying the partial
-    result as ``.result``) when the run fails, else the result says so in ``complete`` and
-    ``message``.
+    **Arguments:**
 
-    Peaks of ``|u|`` and ``|x|`` are taken over every accepted step, not only the output grid.
+    - `network`: the [`mascot.Network`][].
+    - `t1`: the end of the run.
+    - `x0`: the initial plant states, `(n, m)`.
+    - `xi0`, `k0`, `zeta0`, `theta_hat0`: the controller's initial states (see
+      `initial_values`).
+    - `t0`: the start of the run.
+    - `ts`: the output times (default: 20 per second).
+    - `solver`: an [`mascot.AbstractSolver`][] (default [`mascot.AutoSwitch`][]).
+    - `progress`: called as `progress(t, t1)` as the run advances.
+    - `throw`: raise [`mascot.DivergenceError`][] (carrying the partial result as `.result`)
+      when the run fails; else the result says so in `complete` and `message`.
+
+    **Returns:** a [`mascot.SimulationResult`][]. Peaks of `|u|` and `|x|` are taken over
+    every accepted step, not only the output grid.
     """
-    jax.config.update("jax_enable_x64", True)
     solver = checked_solver(solver)
     t0, t1 = float(t0), float(t1)
     grid = output_grid(t0, t1, ts)
@@ -172,43 +191,24 @@ def simulate(
         network, x0, xi0=xi0, k0=k0, zeta0=zeta0, theta_hat0=theta_hat0
     )
     start = time.perf_counter()
-    if isinstance(solver, Multirate):
-        state = run_multirate(
-            closed, network.topology, solver, t0, t1, grid, np.asarray(y0[0], float), progress
-        )
-        return _result(network, closed, state, gam, x0, xi0_used, start, solver, throw)
     # transfers, not JAX operations: each of those compiles a small program in a new process
     y0 = tuple(np.asarray(a, float) for a in y0)
-    state = initial_state(closed.layouts, t0, y0, grid, stiff=solver.implicit is solver)
-    y0j = state.y  # the initial values on the device
-    t_end, per_round = jax.device_put(np.asarray(t1, float)), FIRST_ROUND_STEPS
-    other = compile_other_kind(closed, solver, state, t_end)
-    warmup, warmed = None, False
-    going, steps = True, 0  # t0 < t1 (output_grid): the first point is due
-    while going:
-        started = time.perf_counter()
-        kind = None if solver.implicit is solver else KINDS[int(state.stiff)]
-        if other is not None and kind == other.kind:
-            other.join()
-        limit = np.asarray(steps + per_round, np.int64)
-        state = _advance(closed, solver, state, t_end, limit, kind)
-        if other is not None:
-            other.go()  # the run's first loop is compiled: the other one traces now
-        if not warmed and (other is None or not other.is_alive()):
-            # the loops are compiled: the dataset's signals compile on a free core as it runs
-            warmup, warmed = warm_signals(closed, grid.size, y0j), True
-        going, steps = unfinished_on_host(state, t1), int(state.steps)
-        per_round = next_round(per_round, time.perf_counter() - started)
-        if progress is not None:
-            progress(float(state.t), t1)
-    if other is not None:
-        other.join()
-    if warmup is not None:  # work of this call: nothing is left running after it returns
-        warmup.join()
-    return _result(network, closed, state, gam, x0, xi0_used, start, solver, throw)
+    warmups = []
+
+    def compiled() -> None:
+        # the loops are compiled: the dataset's signals compile on a free core as it runs
+        warmups.append(warm_signals(closed, grid.size, y0))
+
+    state, stats = solver.integrate(closed, t0, t1, grid, y0, progress=progress, compiled=compiled)
+    for warmup in warmups:  # work of this call: nothing is left running after it returns
+        if warmup is not None:
+            warmup.join()
+    return _result(network, closed, state, stats, gam, x0, xi0_used, start, solver, throw)
 
 
-def _result(network, closed, state, gam, x0, xi0_used, start, solver, throw) -> SimulationResult:
+def _result(
+    network, closed, state, stats, gam, x0, xi0_used, start, solver, throw
+) -> SimulationResult:
     wall = time.perf_counter() - start
     status = int(state.status)
     if status == RUNNING:
@@ -224,13 +224,7 @@ def _result(network, closed, state, gam, x0, xi0_used, start, solver, throw) -> 
         wall_time=wall,
         solver=solver,
     )
-    if isinstance(state, MultirateState):
-        result.stats.update(
-            parts=state.parts,
-            part_steps=state.part_steps,
-            largest_part=state.largest_part,
-            agent_steps=state.agent_steps,
-        )
+    result.stats.update(stats)
     if status != DONE and throw:
         err = DivergenceError(result.message)
         err.result = result

@@ -7,8 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import mascot
-from mascot._design._backstepping import AgentConstants
-from mascot._network import _agent_field
+from mascot._design._backstepping import AgentConstants, ControlSignals, control
+from mascot._design._layout import StateLayout
+from mascot._groups import _agent_field
 from mascot._simulate import initial_values
 
 
@@ -18,14 +19,14 @@ def sine_ring_network() -> mascot.Network:
     reg = mascot.FunctionRegressor([lambda x: jnp.sin(x[:1])], dim=1)
     agents = [mascot.Agent(reg, gains=[(-1.0) ** i], theta=[0.4 * i]) for i in range(1, 4)]
     return mascot.Network(
-        mascot.ring(3),
+        mascot.Topology.ring(3),
         agents,
         mascot.BacksteppingDesign(2.0, 0.5, 1.0),
         mascot.ReferenceGenerator([1.0]),
     )
 
 
-def pack_state(layout: mascot.StateLayout, x, xi, k, zeta, theta_hat) -> jnp.ndarray:
+def pack_state(layout: StateLayout, x, xi, k, zeta, theta_hat) -> jnp.ndarray:
     """One agent's flat closed-loop state ``w`` from named parts (``k`` of the adaptive steps
     only, ``theta_hat`` a list with one vector per adaptive step)."""
     w = np.zeros(layout.size)
@@ -49,13 +50,13 @@ def constants(m, c, mu, rho, lam, gamma, is_root) -> AgentConstants:
 
 def mascot_control(
     design, regressor, *, x, xi, k, theta_hat, zeta, t, s, c, mu, rho, lam, gamma, is_root=False
-) -> mascot.ControlSignals:
+) -> ControlSignals:
     """mascot's controller for one agent at one instant, from named inputs."""
     m = regressor.order
     layout = design.layout(m, regressor.dim)
     w = pack_state(layout, x, xi, k, zeta, theta_hat)
     const = constants(m, c, mu, rho, lam, gamma, is_root)
-    return mascot.control(
+    return control(
         design, layout, regressor, const, w, jnp.asarray(float(t)), jnp.asarray(float(s))
     )
 

@@ -88,7 +88,7 @@ def test_m2_matches_closed_form(seed, is_root, case):
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("is_root", [False, True])
 def test_known_gain_first_step_matches_closed_form(seed, is_root):
-    """Example 1's design (ALGORITHM.md section 5) is the engine's known-gain option."""
+    """Example 1's design (docs/algorithm.md) is the engine's known-gain option."""
     rng = np.random.default_rng(100 + seed)
     st = random_state(rng, 2, 2, known=1)
     if is_root:

@@ -19,7 +19,7 @@ def exploding_network():
         theta=[0.5],
         disturbance=mascot.FunctionDisturbance(lambda t: jnp.exp(t**2)[None] * 1e3),
     )
-    topo = mascot.ring(3)
+    topo = mascot.Topology.ring(3)
     return mascot.Network(
         topo,
         [calm, wild, calm],

@@ -28,7 +28,7 @@ def agent(i, gain=1.0, phi=smooth):
 
 
 def network(gain=1.0, root_gamma=None, phi=smooth):
-    topo = mascot.star(3) if root_gamma is not None else mascot.ring(3)
+    topo = mascot.Topology.star(3) if root_gamma is not None else mascot.Topology.ring(3)
     return mascot.Network(
         topo,
         [agent(i, gain, phi) for i in range(1, 4)],
@@ -248,7 +248,7 @@ def test_bad_ensemble_input_is_named():
         bad[1, 0, 0] = np.inf
         mascot.simulate_ensemble(network(), 1.0, bad)
     other = mascot.Network(
-        mascot.path(3),
+        mascot.Topology.path(3),
         [agent(i) for i in range(1, 4)],
         mascot.BacksteppingDesign(2.0, 0.5, 1.0),
         mascot.ReferenceGenerator([1.0]),

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from helpers import example2_closed_loop, plain_field
 
-from mascot import _network
+from mascot import _groups
 from mascot._solver._field import field
 
 
@@ -26,15 +26,15 @@ from mascot._solver._field import field
     ],
 )
 def test_cuts(monkeypatch, k, threads, minimum, cuts):
-    monkeypatch.setattr(_network, "client_threads", lambda: threads)
-    monkeypatch.setattr(_network, "PIECE_MIN_AGENTS", minimum)
-    assert _network._pieces(k) == cuts
+    monkeypatch.setattr(_groups, "client_threads", lambda: threads)
+    monkeypatch.setattr(_groups, "PIECE_MIN_AGENTS", minimum)
+    assert _groups._pieces(k) == cuts
 
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_the_field_in_pieces_is_the_field(monkeypatch, threads):
-    monkeypatch.setattr(_network, "client_threads", lambda: threads)
-    monkeypatch.setattr(_network, "PIECE_MIN_AGENTS", 8)
+    monkeypatch.setattr(_groups, "client_threads", lambda: threads)
+    monkeypatch.setattr(_groups, "PIECE_MIN_AGENTS", 8)
     closed, y = example2_closed_loop(n=40, seed=1)
     rng = np.random.default_rng(threads)
     y = (y[0] + jnp.asarray(0.2 * rng.normal(size=y[0].shape)),)
@@ -44,8 +44,8 @@ def test_the_field_in_pieces_is_the_field(monkeypatch, threads):
     np.testing.assert_allclose(f[0], f_plain[0], rtol=1e-15, atol=1e-300)
     np.testing.assert_allclose(u[0], u_plain[0], rtol=1e-15, atol=1e-300)
     # compiled anew for this thread count (``field``'s own program would be reused)
-    seen, cut = [], _network._pieces
-    monkeypatch.setattr(_network, "_pieces", lambda k: seen.append(len(cut(k)) - 1) or cut(k))
+    seen, cut = [], _groups._pieces
+    monkeypatch.setattr(_groups, "_pieces", lambda k: seen.append(len(cut(k)) - 1) or cut(k))
     f_jit, u_jit = jax.jit(lambda t_, w: field.__wrapped__(closed, t_, (w,)))(t, y[0])
     assert seen == [threads]
     np.testing.assert_allclose(f_jit[0], f_plain[0], rtol=1e-14, atol=1e-300)

@@ -8,10 +8,16 @@ import pytest
 
 import mascot
 from mascot._cases import random_example2_spec
-from mascot._multirate_run import PROBE_EVERY, PROBE_MAX, _Graph, part_size, probe_interval
-from mascot._network import Forcing
 from mascot._simulate import initial_values
-from mascot._solver._multirate import hermite_coefficients
+from mascot._solver._forcing import Forced, Forcing
+from mascot._solver._multirate_run import (
+    PROBE_EVERY,
+    PROBE_MAX,
+    _Graph,
+    part_size,
+    probe_interval,
+)
+from mascot._solver._multirate_steps import hermite_coefficients
 
 
 def _closed(n, seed=0):
@@ -39,7 +45,7 @@ def test_a_part_with_the_rest_as_forcing_is_the_network(n, real, slots):
     rng = np.random.default_rng(1)
     agents = np.sort(rng.choice(n, size=real, replace=False))
     idx = np.concatenate([agents, np.full(slots - real, agents[0])])  # padded with copies
-    links = _Graph(sc.network.topology).links(idx, real)
+    links = _Graph(closed.n, *closed.edges()).links(idx, real, closed.dense_links(slots))
     if slots <= 100:
         np.testing.assert_array_equal(links[:real, :real], adjacency[agents][:, agents])
     else:
@@ -51,7 +57,7 @@ def test_a_part_with_the_rest_as_forcing_is_the_network(n, real, slots):
     coef[:, 0] = _outside_sums(adjacency, y[:, 0], idx)
     t = jnp.asarray(0.37)
     links = jax.tree.map(jnp.asarray, links)
-    part = closed.part(jnp.asarray(idx), links, Forcing(jnp.asarray(coef), t, t))
+    part = Forced(closed.subset(jnp.asarray(idx), links), Forcing(jnp.asarray(coef), t, t))
     f_full = np.asarray(closed.rhs(t, (jnp.asarray(y),))[0])
     f_part = np.asarray(part.rhs(t, (jnp.asarray(y[idx]),))[0])
     # the padding slots are copies of the first agent
@@ -64,7 +70,7 @@ def test_a_forcing_that_changes_in_time_enters_df_dt():
     rng = np.random.default_rng(2)
     coef = jnp.asarray(rng.normal(size=(5, 4)))
     dense = jnp.asarray(rng.uniform(0, 1, size=(5, 5)) * (1 - np.eye(5)))
-    part = closed.part(idx, dense, Forcing(coef, jnp.asarray(0.2), jnp.asarray(0.05)))
+    part = Forced(closed.subset(idx, dense), Forcing(coef, jnp.asarray(0.2), jnp.asarray(0.05)))
     w = (jnp.asarray(y[:5]),)
     t = jnp.asarray(0.23)
     _, _, _, f_t, _ = part.linearise(t, w)
@@ -72,8 +78,9 @@ def test_a_forcing_that_changes_in_time_enters_df_dt():
     fd = (part.rhs(t + d, w)[0] - part.rhs(t - d, w)[0]) / (2 * d)
     np.testing.assert_allclose(np.asarray(f_t[0]), np.asarray(fd), rtol=1e-6, atol=1e-6)
     # and the forcing's own derivative is what makes the difference
-    still = closed.part(
-        idx, dense, Forcing(coef.at[:, 1:].set(0.0), part.forcing.t0, part.forcing.h)
+    still = Forced(
+        closed.subset(idx, dense),
+        Forcing(coef.at[:, 1:].set(0.0), part.forcing.t0, part.forcing.h),
     )
     _, _, _, f_t0, _ = still.linearise(t, w)
     assert np.max(np.abs(np.asarray(f_t[0] - f_t0[0]))) > 1e-3
@@ -192,7 +199,7 @@ def test_agents_of_two_structures_are_refused():
 def test_an_agent_whose_coarse_step_is_not_finite_has_an_infinite_error(second):
     """A NaN estimate fails every comparison and the pair's combination would map it to 0:
     the agent would be taken as integrated to the tolerance."""
-    from mascot._solver._multirate import agent_errors
+    from mascot._solver._multirate_steps import agent_errors
 
     y = (jnp.ones((4, 3)),)
     y_new = (jnp.ones((4, 3)).at[1, 2].set(jnp.nan).at[3, 0].set(jnp.inf),)

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from helpers import example2_closed_loop, plain_field
 
-from mascot import _once
-from mascot._network import _agent_field
-from mascot._once import once
+from mascot._groups import _agent_field
+from mascot._runtime import _once
+from mascot._runtime._once import once
 
 
 @jax.jit

@@ -3,7 +3,7 @@
 import jax
 import pytest
 
-from mascot import _compile, _preload
+from mascot._runtime import _compile, _preload
 
 
 @pytest.fixture

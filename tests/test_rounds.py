@@ -9,7 +9,8 @@ from helpers import sine_ring_network as network
 
 import mascot
 import mascot._simulate as sim
-from mascot._solver._loop import KINDS
+from mascot._solver import _driver
+from mascot._solver._loop import KINDS, compiled_advance
 from mascot._solver._state import initial_state, unfinished
 
 ROSENBROCK = mascot.RosenbrockW(rtol=1e-7, atol=1e-10)
@@ -28,7 +29,7 @@ def start(solver):
         0.0,
         tuple(jnp.asarray(a) for a in y0),
         jnp.asarray(TS),
-        stiff=solver.implicit is solver,
+        stiff=solver.starts_stiff,
     )
     return closed, state
 
@@ -38,17 +39,17 @@ def one_piece(solver):
     one such call of each kind's loop until the run switches)."""
     closed, state = start(solver)
     t_end = jnp.asarray(4.0)
-    if solver.implicit is solver:
-        return sim._advance(closed, solver, state, t_end)
+    if len(solver.kinds) == 1:
+        return compiled_advance(closed, solver, state, t_end)
     while bool(unfinished(state, t_end)):
-        state = sim._advance(closed, solver, state, t_end, None, KINDS[int(state.stiff)])
+        state = compiled_advance(closed, solver, state, t_end, None, KINDS[int(state.stiff)])
     return state
 
 
 @SOLVERS
 def test_rounds_of_steps_give_the_run_in_one_piece(monkeypatch, solver):
-    monkeypatch.setattr(sim, "FIRST_ROUND_STEPS", 7)
-    monkeypatch.setattr(sim, "next_round", lambda steps, seconds: 7)
+    monkeypatch.setattr(_driver, "FIRST_ROUND_STEPS", 7)
+    monkeypatch.setattr(_driver, "next_round", lambda steps, seconds: 7)
     seen = []
     r = mascot.simulate(
         network(), 4.0, X0, ts=TS, solver=solver, progress=lambda t, t1: seen.append(t)
@@ -63,7 +64,7 @@ def test_rounds_of_steps_give_the_run_in_one_piece(monkeypatch, solver):
     switches = r.stats["switches"]
     assert switches == int(whole.switches)
     assert rounds <= len(seen) <= rounds + switches
-    if solver.implicit is not solver:
+    if len(solver.kinds) > 1:
         assert switches > 0 and len(seen) > rounds
     assert np.all(np.diff(seen) >= 0) and seen[-1] == 4.0
     np.testing.assert_allclose(r.x, np.asarray(whole.saved[0])[:, :, :1], rtol=0, atol=1e-12)
@@ -73,16 +74,16 @@ def test_rounds_of_steps_give_the_run_in_one_piece(monkeypatch, solver):
 @SOLVERS
 def test_a_round_stops_at_its_step_limit(solver):
     closed, state = start(solver)
-    part = sim._advance(closed, solver, state, jnp.asarray(4.0), jnp.asarray(5))
+    part = compiled_advance(closed, solver, state, jnp.asarray(4.0), jnp.asarray(5))
     assert int(part.steps) == 5 and 0.0 < float(part.t) < 4.0
-    more = sim._advance(closed, solver, part, jnp.asarray(4.0), part.steps + 5)
+    more = compiled_advance(closed, solver, part, jnp.asarray(4.0), part.steps + 5)
     assert int(more.steps) == 10 and float(more.t) > float(part.t)
 
 
 def test_round_lengths_double_while_rounds_are_short():
-    assert sim.next_round(64, 0.01) == 128
-    assert sim.next_round(64, 2 * sim.ROUND_SECONDS) == 64
-    assert sim.next_round(sim.MAX_ROUND_STEPS, 0.0) == sim.MAX_ROUND_STEPS
+    assert _driver.next_round(64, 0.01) == 128
+    assert _driver.next_round(64, 2 * _driver.ROUND_SECONDS) == 64
+    assert _driver.next_round(_driver.MAX_ROUND_STEPS, 0.0) == _driver.MAX_ROUND_STEPS
 
 
 def test_the_initial_state_compiles_nothing():

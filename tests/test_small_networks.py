@@ -17,7 +17,7 @@ def first_order_agent(i):
 
 
 def test_first_order_network_converges():
-    topo = mascot.ring(4)
+    topo = mascot.Topology.ring(4)
     net = mascot.Network(
         topo,
         [first_order_agent(i) for i in range(1, 5)],
@@ -33,7 +33,7 @@ def test_first_order_network_converges():
 def test_first_order_rooted_network_converges_to_gamma():
     # the root tracks gamma only as fast as epsilon(t) decays (its robust term is of size
     # epsilon): a faster schedule than the paper's exp(-0.05 t) keeps the test short
-    topo = mascot.star(4)
+    topo = mascot.Topology.star(4)
     net = mascot.Network(
         topo,
         [first_order_agent(i) for i in range(1, 5)],
@@ -59,4 +59,4 @@ def test_third_order_network_converges():
     r = mascot.simulate(net, 15.0, x0, solver=mascot.RosenbrockW(rtol=1e-6, atol=1e-9))
     assert r.complete
     assert r.spread[-1] < r.spread[0] / 20
-    assert mascot.metrics(r)["all_finite"]
+    assert mascot.metrics(r).all_finite

@@ -13,12 +13,12 @@ import pytest
 from helpers import sine_ring_network as ring_network
 
 import mascot
-from mascot import _compile, _result, _simulate
-from mascot._compile import compiled_advance
+from mascot import _simulate
 from mascot._errors import MascotError
+from mascot._runtime import _compile
 from mascot._simulate import initial_values
-from mascot._solver import _explicit
-from mascot._solver._loop import KINDS
+from mascot._solver import _driver, _explicit
+from mascot._solver._loop import KINDS, compiled_advance
 from mascot._solver._rk_tableau import DOP853, DOPRI5
 from mascot._solver._state import initial_state, unfinished
 
@@ -165,14 +165,14 @@ def test_the_two_loops_take_the_steps_of_the_combined_loop():
 def test_a_failure_compiling_the_second_loop_reaches_the_caller(monkeypatch):
     """The loop of the other kind compiles on a thread; what it raises is raised by
     ``simulate`` in the caller's thread, and the run does not hang waiting for it."""
-    real = _compile.compiled_advance
+    real = _driver.compiled_advance
 
     def failing(closed, solver, state, t_end, step_limit=None, kind=None):
         if kind == "implicit":
             raise RuntimeError("compilation of the implicit loop failed")
         return real(closed, solver, state, t_end, step_limit, kind)
 
-    monkeypatch.setattr(_compile, "compiled_advance", failing)
+    monkeypatch.setattr(_driver, "compiled_advance", failing)
     with pytest.raises(RuntimeError, match="implicit loop failed"):
         mascot.simulate(ring_network(), 1.0, X0, solver=mascot.AutoSwitch(stiff=ROSENBROCK))
     assert _compile._waiting == []
@@ -184,7 +184,7 @@ def test_simulate_leaves_no_thread_running_and_warms_the_signals_once(monkeypatc
     shapes does not warm the signals again. (The signals are warmed once the run's loops are
     compiled: a one-kind solver makes that the first round, whatever the timing.)"""
     started = []
-    real = _result.warm_signals
+    real = _simulate.warm_signals
 
     def counting(*args):
         warmup = real(*args)

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from mascot import _xla
+from mascot._runtime import _xla
 
 FLAG = "--xla_cpu_use_fusion_emitters"
 YNN = "--xla_cpu_experimental_ynn_fusion_type"

@@ -6,12 +6,12 @@ import equinox as eqx
 
 
 class StateLayout(eqx.Module):
-    """Where each signal of one agent sits in its flat closed-loop state ``w``.
+    """Where each signal of one agent sits in its flat closed-loop state `w`.
 
-    Order: ``x (m), xi (m), k (m - r), zeta (m), theta_hat_{r+1}, ..., theta_hat_m`` where ``r`` is
-    the number of leading known-gain steps (no ``k`` and no ``theta_hat`` there) and
-    ``theta_hat_l`` has ``(l - 1 - r) + p`` entries (it estimates
-    ``[-g_{r+1}, ..., -g_{l-1}, theta^T]^T``; ALGORITHM.md section 4).
+    Order: `x (m), xi (m), k (m - r), zeta (m), theta_hat_{r+1}, ..., theta_hat_m` where `r` is
+    the number of leading known-gain steps (no `k` and no `theta_hat` there) and
+    `theta_hat_l` has `(l - 1 - r) + p` entries (it estimates
+    `[-g_{r+1}, ..., -g_{l-1}, theta^T]^T`; docs/algorithm.md section 4).
     """
 
     m: int = eqx.field(static=True)
@@ -19,7 +19,7 @@ class StateLayout(eqx.Module):
     known: int = eqx.field(static=True, default=0)
 
     def theta_dim(self, l: int) -> int:
-        """Entries of ``theta_hat_l`` for an unknown-gain step ``l > known``."""
+        """Entries of `theta_hat_l` for an unknown-gain step `l > known`."""
         return (l - 1 - self.known) + self.p
 
     @property
@@ -59,8 +59,8 @@ class StateLayout(eqx.Module):
         return self.theta_dim(self.m) if self.m > self.known else 0
 
     def names(self) -> list[str]:
-        """A readable name for each entry: ``x_1``, ``xi_2``, ``k_1``, ``zeta_2``,
-        ``theta_hat_2[1]`` (1-based)."""
+        """A readable name for each entry: `x_1`, `xi_2`, `k_1`, `zeta_2`,
+        `theta_hat_2[1]` (1-based)."""
         names = [f"x_{l}" for l in range(1, self.m + 1)]
         names += [f"xi_{l}" for l in range(1, self.m + 1)]
         names += [f"k_{l}" for l in self.unknown_steps]

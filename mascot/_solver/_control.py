@@ -1,6 +1,6 @@
 """Error norms, acceptance and the next step size, shared by the Rosenbrock and explicit steps.
 
-The error norm is the largest per-agent RMS of ``err / (atol + rtol max(|y|, |y_new|))``:
+The error norm is the largest per-agent RMS of `err / (atol + rtol max(|y|, |y_new|))`:
 every agent is integrated to the tolerance, however many agents the network has."""
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ def error_norm(solver, err, y, y_new):
 
 def explicit_agent_norms(solver, err, err_low, y, y_new):
     """Per group, each agent's norm of an explicit pair's step: DOP853 combines its two
-    estimates as ``e5^2 / sqrt(e5^2 + 0.01 e3^2)``; a pair without a second estimate
-    (``err_low`` None) takes the RMS of :func:`rms`."""
+    estimates as `e5^2 / sqrt(e5^2 + 0.01 e3^2)`; a pair without a second estimate
+    (`err_low` None) takes the RMS of `rms`."""
     if err_low is None:
         return rms(solver, err, y, y_new)
     combined = []
@@ -42,25 +42,25 @@ def explicit_agent_norms(solver, err, err_low, y, y_new):
 
 
 def explicit_norm(solver, err, err_low, y, y_new):
-    """The explicit pair's norm: the largest of :func:`explicit_agent_norms`."""
+    """The explicit pair's norm: the largest of `explicit_agent_norms`."""
     return jnp.max(
         jnp.stack([jnp.max(r) for r in explicit_agent_norms(solver, err, err_low, y, y_new)])
     )
 
 
 def step_size(st: LoopState, t_end):
-    """The step to try, and whether it was shortened to end at ``t_end``."""
+    """The step to try, and whether it was shortened to end at `t_end`."""
     remaining = t_end - st.t
     last = st.h >= remaining * (1 - 1e-12)
     return jnp.where(last, remaining, st.h), last
 
 
 def control(solver, st: LoopState, h, last, enorm, err, y_new, alpha: float, beta: float = 0.0):
-    """Acceptance, the next step size, status and worst component of a step of size ``h``
-    with error norm ``enorm`` (``last``: the step was shortened to end at ``t_end`` or at an
-    output time). The new step is ``h safety enorm^-alpha``; with ``beta > 0`` (the explicit
+    """Acceptance, the next step size, status and worst component of a step of size `h`
+    with error norm `enorm` (`last`: the step was shortened to end at `t_end` or at an
+    output time). The new step is `h safety enorm^-alpha`; with `beta > 0` (the explicit
     pairs' PI controller, Hairer's DOPRI5 and DOP853) an accepted step also multiplies by
-    ``e_prev^beta`` (the norm of the last accepted step) and may not grow right after a
+    `e_prev^beta` (the norm of the last accepted step) and may not grow right after a
     rejection."""
     ok_num = jnp.isfinite(enorm) & finite(y_new)
     accept = ok_num & (enorm <= 1.0)
@@ -87,7 +87,7 @@ def control(solver, st: LoopState, h, last, enorm, err, y_new, alpha: float, bet
 def moved(
     st: LoopState, accept, h, y_new, h_next, steps, status, worst, evals, t_new=None
 ) -> LoopState:
-    """The state after a step attempt (accepted or not); ``t_new`` (default ``t + h``)."""
+    """The state after a step attempt (accepted or not); `t_new` (default `t + h`)."""
     t_new = st.t + h if t_new is None else t_new
     return eqx.tree_at(
         lambda q: (

@@ -1,25 +1,28 @@
-"""One step of an explicit Runge-Kutta pair (``_rk_tableau``), with its error estimate and
-Hairer's stiffness test (Solving ODEs I, II.10, and the codes DOPRI5 and DOP853): the last
-stage ``k_s`` and ``k_{s+1} = f(t + h, y_new)`` are both at ``t + h``, so
+"""An explicit Runge-Kutta pair (`_rk_tableau`) as a step of a run: `ExplicitRK`, with its
+error estimate and Hairer's stiffness test (Solving ODEs I, II.10, and the codes DOPRI5 and
+DOP853): the last stage `k_s` and `k_{s+1} = f(t + h, y_new)` are both at `t + h`, so
 
     h |lambda| ~= h ||k_{s+1} - k_s|| / ||y_new - y_s||
 
-(``y_s`` the argument of ``k_s``) estimates the dominant eigenvalue along the step. The pair
-is stable up to about ``h |lambda| = tableau.stability`` on the negative real axis.
+(`y_s` the argument of `k_s`) estimates the dominant eigenvalue along the step. The pair is
+stable up to about `h |lambda| = tableau.stability` on the negative real axis.
 """
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._control import control, explicit_norm, moved, step_size
 from ._field import field
 from ._linalg import combine
 from ._rk_tableau import ExplicitTableau
+from ._state import LoopState, where
 
 
 def _axpy(y, h, weights, ks):
-    """``y + h sum_j weights[j] ks[j]`` per group, zero weights skipped (the coefficients are
+    """`y + h sum_j weights[j] ks[j]` per group, zero weights skipped (the coefficients are
     constants of the compiled program)."""
     terms = [(float(w), k) for w, k in zip(weights, ks, strict=False) if w != 0.0]
     return tuple(a + h * sum(w * k[g] for w, k in terms) for g, a in enumerate(y))
@@ -78,20 +81,81 @@ def _rolled(tab: ExplicitTableau, problem, t, y, f, h):
 
 
 def attempt(tab: ExplicitTableau, problem, t, y, f, h, *, unroll: bool):
-    """One step of size ``h`` from ``(t, y)`` with ``f = f(t, y)``.
+    """One step of the pair `tab` of size `h` from `(t, y)` with `f = f(t, y)`.
 
-    Returns ``(y_new, err, err_low, f_new, u_new, h_lambda)``: the solution, the local error
-    estimate (and the second one of a pair that has it, else ``None``), the field and the
-    controls at ``(t + h, y_new)`` (the next step's first stage) and the stiffness estimate
-    ``h |lambda|``.
+    **Returns:** `(y_new, err, err_low, f_new, u_new, h_lambda)`: the solution, the local error
+    estimate (and the second one of a pair that has it, else None), the field and the controls
+    at `(t + h, y_new)` (the next step's first stage) and the stiffness estimate `h |lambda|`.
 
-    ``unroll`` writes the stages out one by one, with the coefficients as constants (the field
-    is traced once and called by every stage; XLA inlines the calls and compiles the field
-    ``s`` times); otherwise they run in a rolled loop, which compiles the field once but makes a
-    step slower (its dynamic indexing and the combination over all ``s + 1`` stage slots). Measured
-    with Dormand-Prince 5(4) on Example 1 (m = 2), whose transient takes some 55,000 explicit
-    steps: 0.84 s unrolled against 1.5 s rolled, for about 1 s more compilation."""
+    `unroll` writes the stages out one by one, with the coefficients as constants (the field
+    is traced once and called by every stage; XLA inlines the calls and compiles the field `s`
+    times); otherwise they run in a rolled loop, which compiles the field once and indexes the
+    stages dynamically."""
     return (_unrolled if unroll else _rolled)(tab, problem, t, y, f, h)
 
 
-__all__ = ["attempt"]
+class ExplicitRK(eqx.Module):
+    """The steps of an explicit pair, controlled by a Rosenbrock solver's error norm and
+    step-size controller.
+
+    **Arguments:**
+
+    - `tableau`: the pair.
+    - `tolerance`: the steps are controlled to this fraction of the tolerances.
+    - `unroll`: unrolled stages (True), a rolled loop (False) or by the order (None: unrolled
+      up to m = 2).
+    """
+
+    tableau: ExplicitTableau = eqx.field(static=True)
+    tolerance: float
+    unroll: bool | None = None
+
+    def unrolled(self, layouts) -> bool:
+        """Whether the stages are unrolled for agents of these layouts."""
+        if self.unroll is not None:
+            return self.unroll
+        return max(lay.m for lay in layouts) <= 2
+
+    def attempt(self, problem, t, y, f, h, *, unroll: bool):
+        """The module's `attempt` with this pair."""
+        return attempt(self.tableau, problem, t, y, f, h, unroll=unroll)
+
+    def take_step(self, problem, norm, unroll: bool, st: LoopState, t_end):
+        """A controlled step attempt from the refreshed state `st`, ending at the next output
+        time inside it (the output is then the step's own solution, not an interpolant over a
+        long high-order step); `norm` (a `RosenbrockW`) gives the tolerances and the
+        controller's limits.
+
+        **Returns:** `(new, accept, h_lambda)`: the loop state after the attempt (the field and
+        the controls at the new point carried along), whether it was accepted, and the
+        stiffness estimate `h |lambda|`.
+        """
+        rk = self.tableau
+        h, last = step_size(st, t_end)
+        inside = (st.t_out > st.t) & (st.t_out < st.t + h)
+        t_new = jnp.where(inside, st.t_out, st.t + h)
+        h, last = jnp.where(inside, st.t_out - st.t, h), last | inside
+        y_new, err, err_low, f_new, u_new, h_lambda = self.attempt(
+            problem, st.t, st.y, st.f, h, unroll=unroll
+        )
+        enorm = explicit_norm(norm, err, err_low, st.y, y_new) / self.tolerance
+        accept, h_next, steps, status, worst = control(
+            norm, st, h, last, enorm, err, y_new, rk.alpha, rk.beta
+        )
+        new = moved(st, accept, h, y_new, h_next, steps, status, worst, rk.stages, t_new)
+        new = eqx.tree_at(
+            lambda q: (q.f, q.u, q.f_known, q.explicit_steps, q.err_prev, q.rejected_last),
+            new,
+            (
+                where(accept, f_new, st.f),
+                where(accept, u_new, st.u),
+                accept,
+                st.explicit_steps + 1,
+                jnp.where(accept, jnp.maximum(enorm, 1e-4), st.err_prev),
+                ~accept,
+            ),
+        )
+        return new, accept, h_lambda
+
+
+__all__ = ["ExplicitRK", "attempt"]

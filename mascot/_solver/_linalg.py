@@ -11,13 +11,12 @@ UNROLL_MAX = 20
 def batched_inverse(M: Float[Array, "b w w"]) -> Float[Array, "b w w"]:
     """Inverses of a batch of small matrices.
 
-    For ``W <= 20`` (one agent's block up to order m = 3 with a parameter per step) by
+    For `W <= 20` (one agent's block up to order m = 3 with a parameter per step) by
     Gauss-Jordan elimination with partial pivoting, the loop over columns unrolled at trace
-    time: a few dozen fused array operations on the whole batch, several times faster on a CPU
-    than one LAPACK call per block, and each later solve is a batched matrix-vector product.
-    Larger blocks use LAPACK's LU (``jnp.linalg.inv``): the unrolled elimination grows the
-    program like ``W^2`` and its compilation with it (order m = 4, ``W = 28``: 1.8 s more
-    compilation, and the run no faster)."""
+    time: a few dozen fused array operations on the whole batch instead of one LAPACK call per
+    block, and each later solve is a batched matrix-vector product. Larger blocks use LAPACK's
+    LU (`jnp.linalg.inv`): the unrolled elimination grows the program like `W^2`, and its
+    compilation with it."""
     b, w, _ = M.shape
     if w > UNROLL_MAX:
         return jnp.linalg.inv(M)
@@ -39,6 +38,6 @@ def batched_matvec(Minv: Float[Array, "b w w"], r: Float[Array, "b w"]) -> Float
 
 
 def combine(weights: Float[Array, " s"], us: Float[Array, "s ..."]) -> Array:
-    """``sum_j weights[j] us[j]`` over the stage axis, as a multiply-reduce that XLA fuses
-    with its neighbours (a dot is a call of its own; 1-2 % faster, measured)."""
+    """`sum_j weights[j] us[j]` over the stage axis, as a multiply-reduce that XLA fuses
+    with its neighbours (a dot is a call of its own)."""
     return jnp.sum(weights.reshape((-1,) + (1,) * (us.ndim - 1)) * us, axis=0)

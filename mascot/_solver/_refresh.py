@@ -1,6 +1,6 @@
-"""A new point of the integration: the vector field, the Jacobian blocks and ``df/dt`` there
+"""A new point of the integration: the vector field, the Jacobian blocks and `df/dt` there
 (the starting step at the first point), the peaks of the states and the controls, and the
-output times the step just taken passed (cubic Hermite on ``[t_prev, t]``)."""
+output times the step just taken passed (cubic Hermite on `[t_prev, t]`)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from ._state import LoopState, finite, flat_worst, where
 
 
 def hermite(theta, h, y0, f0, y1, f1):
-    """The cubic Hermite interpolant through ``(y0, f0)`` and ``(y1, f1)`` a step ``h``
-    apart, at the fraction ``theta`` of the step."""
+    """The cubic Hermite interpolant through `(y0, f0)` and `(y1, f1)` a step `h`
+    apart, at the fraction `theta` of the step."""
     h00 = (1 + 2 * theta) * (1 - theta) ** 2
     h10 = theta * (1 - theta) ** 2
     h01 = theta**2 * (3 - 2 * theta)
@@ -25,8 +25,8 @@ def hermite(theta, h, y0, f0, y1, f1):
 
 
 def starting_step(solver, y, f, t, t_end):
-    """Hairer, Norsett & Wanner I, II.4, first part: ``0.01 ||y|| / ||f||`` in the error
-    norm's scaling, within ``[1e-10, t_end - t]``."""
+    """Hairer, Norsett & Wanner I, II.4, first part: `0.01 ||y|| / ||f||` in the error
+    norm's scaling, within `[1e-10, t_end - t]`."""
     sc = tuple(solver.atol + solver.rtol * jnp.abs(a) for a in y)
     d0 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(y, sc, strict=True)]))
     d1 = jnp.max(jnp.stack([jnp.max(jnp.abs(a) / q) for a, q in zip(f, sc, strict=True)]))
@@ -35,9 +35,9 @@ def starting_step(solver, y, f, t, t_end):
 
 
 def evaluate(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) -> LoopState:
-    """Evaluate the point ``(st.t, st.y)`` if it is due (``st.fresh`` False) and record the
-    peaks; the output times are :func:`fill`'s. ``solver`` is the :class:`RosenbrockW` whose
-    tolerances, Jacobian method and reuse (``jacobian_every``) apply. ``jacobian=False`` (a
+    """Evaluate the point `(st.t, st.y)` if it is due (`st.fresh` False) and record the
+    peaks; the output times are `fill`'s. `solver` is the `RosenbrockW` whose
+    tolerances, Jacobian method and reuse (`jacobian_every`) apply. `jacobian=False` (a
     loop of explicit steps) evaluates the field alone and leaves the blocks due."""
     due = ~st.fresh
     due_jac = due & ~st.f_known & (st.jac_age >= solver.jacobian_every)
@@ -117,7 +117,7 @@ def evaluate(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) ->
 
 
 def pending(st: LoopState, upto) -> jax.Array:
-    """Whether output time ``upto`` is due: inside the range, passed by ``st.t``, and the last
+    """Whether output time `upto` is due: inside the range, passed by `st.t`, and the last
     evaluation finite."""
     n_out = st.ts.shape[0]
     nxt = st.ts[jnp.minimum(upto, n_out - 1)]
@@ -125,8 +125,8 @@ def pending(st: LoopState, upto) -> jax.Array:
 
 
 def output(st: LoopState, upto, first):
-    """The solution at output time ``upto``, inside the last step ``[t_prev, t]`` (at the
-    first point, ``first``, the state itself)."""
+    """The solution at output time `upto`, inside the last step `[t_prev, t]` (at the
+    first point, `first`, the state itself)."""
     f_prev = where(first, st.f, st.f_prev)
     span = jnp.where(first, 1.0, st.t - st.t_prev)
     theta = jnp.where(first, 1.0, (st.ts[upto] - st.t_prev) / span)
@@ -134,13 +134,13 @@ def output(st: LoopState, upto, first):
 
 
 def next_output(st: LoopState, upto) -> jax.Array:
-    """The output time ``upto`` (the next one to fill), inf after the last."""
+    """The output time `upto` (the next one to fill), inf after the last."""
     n_out = st.ts.shape[0]
     return jnp.where(upto < n_out, st.ts[jnp.minimum(upto, n_out - 1)], jnp.inf)
 
 
 def fill(st: LoopState, first) -> LoopState:
-    """Fill the output times that the last step passed (``first``: the state is the initial
+    """Fill the output times that the last step passed (`first`: the state is the initial
     point, evaluated just now)."""
 
     def body(carry):
@@ -157,13 +157,13 @@ def fill(st: LoopState, first) -> LoopState:
 
 
 def refresh(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) -> LoopState:
-    """:func:`evaluate` the new point and :func:`fill` the output times up to it."""
+    """`evaluate` the new point and `fill` the output times up to it."""
     return fill(evaluate(problem, solver, st, t_end, jacobian=jacobian), st.h < 0)
 
 
 def fill_members(st: LoopState, first, go) -> LoopState:
-    """:func:`fill` for a batch of members (every leaf with a leading member axis), for the
-    members ``go`` only. One member's output a time, written by a scatter into the batch's
+    """`fill` for a batch of members (every leaf with a leading member axis), for the
+    members `go` only. One member's output a time, written by a scatter into the batch's
     output buffer: inside a vectorised member loop the buffer would be copied (selected) for
     every member at every iteration."""
     members = jnp.arange(go.shape[0])

@@ -1,11 +1,11 @@
 """Explicit Runge-Kutta pairs for the non-stiff phases of a run: Butcher tableaus and their
 error estimators.
 
-A pair has ``s`` stages ``k_i = f(t + c_i h, y + h sum_{j<i} a_ij k_j)``, the solution
-``y_new = y + h sum_i b_i k_i`` and the field at the new point, ``k_{s+1} = f(t + h, y_new)``,
+A pair has `s` stages `k_i = f(t + c_i h, y + h sum_{j<i} a_ij k_j)`, the solution
+`y_new = y + h sum_i b_i k_i` and the field at the new point, `k_{s+1} = f(t + h, y_new)`,
 which is the next step's first stage (first same as last). The local error estimate is
-``h sum_i e_i k_i`` over the ``s + 1`` evaluations. The last stage of both pairs is at
-``c_s = 1``, like ``k_{s+1}``: Hairer's stiffness test compares the two (see ``_explicit``).
+`h sum_i e_i k_i` over the `s + 1` evaluations. The last stage of both pairs is at
+`c_s = 1`, like `k_{s+1}`: Hairer's stiffness test compares the two (see `_explicit`).
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class ExplicitTableau:
-    """``a`` (``s x s``, strictly lower), ``b`` and ``c`` (``s``); ``e`` the error weights over
-    the ``s + 1`` evaluations; ``e_low`` a second, lower-order estimate that DOP853 combines
-    with the first (``None`` for a plain pair). ``error_order`` is the order of the error
-    estimate; the step-size controller multiplies ``h`` by ``0.9 err^-alpha err_prev^beta``
-    (``beta = 0``: the classical ``alpha = 1 / (error_order + 1)``). ``stability`` is the end
-    of the stability region on the negative real axis and ``stiff_threshold`` the default
-    ``h |lambda|`` above which :class:`AutoSwitch` counts a step as stiff."""
+    """`a` (`s x s`, strictly lower), `b` and `c` (`s`); `e` the error weights over
+    the `s + 1` evaluations; `e_low` a second, lower-order estimate that DOP853 combines
+    with the first (`None` for a plain pair). `error_order` is the order of the error
+    estimate; the step-size controller multiplies `h` by `0.9 err^-alpha err_prev^beta`
+    (`beta = 0`: the classical `alpha = 1 / (error_order + 1)`). `stability` is the end
+    of the stability region on the negative real axis and `stiff_threshold` the default
+    `h |lambda|` above which `AutoSwitch` counts a step as stiff."""
 
     name: str
     order: int
@@ -47,7 +47,7 @@ class ExplicitTableau:
         return self.a.sum(axis=1)
 
     def extended(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(a, c)`` of the ``s + 1`` evaluations: the last row of ``a`` is ``b``."""
+        """`(a, c)` of the `s + 1` evaluations: the last row of `a` is `b`."""
         s = self.stages
         a = np.zeros((s + 1, s + 1))
         a[:s, :s] = self.a
@@ -56,7 +56,7 @@ class ExplicitTableau:
 
 
 def _lower(rows) -> np.ndarray:
-    """A strictly lower ``s x s`` matrix from rows ``1..s-1`` given as ``{column: value}``."""
+    """A strictly lower `s x s` matrix from rows `1..s-1` given as `{column: value}`."""
     s = len(rows) + 1
     a = np.zeros((s, s))
     for i, row in enumerate(rows, start=1):
@@ -196,8 +196,7 @@ DOP853 = _check(
         stability=6.1,
         stiff_threshold=0.6 * 6.1,
         # Hairer's DOP853 controller with beta = 0.04, his setting for steps that stability
-        # limits: alpha = 1/8 - 0.2 beta. Example 1: 17,100 steps with 3,200 rejections
-        # against 17,800 with 4,600 for beta = 0 (to t = 0.3).
+        # limits: alpha = 1/8 - 0.2 beta.
         alpha=1 / 8 - 0.2 * 0.04,
         beta=0.04,
         e_low=np.append(_DOP853_B, 0.0) - _DOP853_BHAT3,

@@ -14,10 +14,10 @@ from ._base import RUNNING
 class LoopState(eqx.Module):
     """Everything the integration carries from one step to the next.
 
-    After an accepted step the new point is due (``fresh = False``): the next iteration
-    evaluates the vector field, its Jacobian blocks and ``df/dt`` there (unless an explicit step
-    brought the field and the controls along, ``f_known``), records the peaks and fills the
-    output times of the step just taken (cubic Hermite on ``[t_prev, t]``)."""
+    After an accepted step the new point is due (`fresh = False`): the next iteration
+    evaluates the vector field, its Jacobian blocks and `df/dt` there (unless an explicit step
+    brought the field and the controls along, `f_known`), records the peaks and fills the
+    output times of the step just taken (cubic Hermite on `[t_prev, t]`)."""
 
     t: Float[Array, ""]
     y: tuple[Array, ...]
@@ -67,18 +67,18 @@ def flat_worst(tree) -> Array:
 
 
 def initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
-    """The loop state at ``(t0, y0)``; the first iteration evaluates the vector field.
-    ``stiff=False`` starts with the explicit method (:class:`AutoSwitch`).
+    """The loop state at `(t0, y0)`; the first iteration evaluates the vector field.
+    `stiff=False` starts with the explicit method (`AutoSwitch`).
 
     Every leaf is strongly typed, so that the state a round of steps returns has the same
     types as the initial one and one compilation serves the whole run. The leaves are built in
-    NumPy (:func:`host_initial_state`) and transferred: built by JAX operations one by one,
-    each new shape compiled a small program (25 of them, 0.34 s of a cold run of Example 2)."""
+    NumPy (`host_initial_state`) and transferred: built by JAX operations one by one, each new
+    shape would compile a small program."""
     return jax.device_put(host_initial_state(layouts, t0, y0, ts, stiff=stiff))
 
 
 def host_initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
-    """:func:`initial_state` with NumPy arrays for its leaves (an ensemble stacks its members'
+    """`initial_state` with NumPy arrays for its leaves (an ensemble stacks its members'
     states on the host)."""
     ts = np.asarray(ts)
     dtype = ts.dtype
@@ -140,14 +140,13 @@ def where(pred, a, b):
 
 
 def unfinished(st: LoopState, t_end) -> Array:
-    """Whether ``advance`` has work left: running, and short of ``t_end`` or with the field at
+    """Whether `advance` has work left: running, and short of `t_end` or with the field at
     the last accepted point not yet evaluated (the output times up to it not yet filled)."""
     return (st.status == RUNNING) & ((st.t < t_end) | ~st.fresh)
 
 
 def unfinished_on_host(st: LoopState, t_end: float) -> bool:
-    """:func:`unfinished` read on the host, by transfers only: as JAX operations (or one small
-    compiled program) it compiled while the run's second loop compiled, which delayed a cold
-    run of Example 2 by 0.8-1.4 s."""
+    """`unfinished` read on the host, by transfers only: as JAX operations (or one small
+    compiled program) it would compile while the run's second loop compiles."""
     status, t, fresh = jax.device_get((st.status, st.t, st.fresh))
     return int(status) == RUNNING and (float(t) < t_end or not bool(fresh))

@@ -1,34 +1,34 @@
 """Rosenbrock-W tableaus in the transformed form of Hairer & Wanner (Solving ODEs II, IV.7).
 
-A method ``(alpha, Gamma, b, bhat)`` with stages
+A method `(alpha, Gamma, b, bhat)` with stages
 
     (I - h gamma J) k_i = h f(t + c_i h, y + sum_j alpha_ij k_j) + h J sum_{j<i} Gamma_ij k_j
                           + h^2 d_i f_t
 
-is run through ``u_i = sum_j Gamma_ij k_j`` as
+is run through `u_i = sum_j Gamma_ij k_j` as
 
     (I/(h gamma) - J) u_i = f(t + c_i h, y + sum_j a_ij u_j) + sum_{j<i} (C_ij / h) u_j + h d_i f_t,
     y_new = y + sum_i m_i u_i,   error = sum_i (m_i - mhat_i) u_i,
 
-with ``a = alpha Gamma^-1``, ``C = diag(1/gamma) - Gamma^-1``, ``m = b Gamma^-1``. Only the stage
-right-hand sides and one factorisation per step are needed, never a product with ``J``.
+with `a = alpha Gamma^-1`, `C = diag(1/gamma) - Gamma^-1`, `m = b Gamma^-1`. Only the stage
+right-hand sides and one factorisation per step are needed, never a product with `J`.
 
 Derivation of the transformed form (Hairer & Wanner II, Sec. IV.7, implementation): with
-``Gamma`` lower triangular (diagonal ``gamma``), ``u = Gamma k`` gives ``k = Gamma^-1 u`` and
-``(Gamma^-1)_ii = 1/gamma``, so ``k_i = u_i / gamma - sum_{j<i} C_ij u_j``. Substituting into
-``k_i - h J sum_{j<=i} Gamma_ij k_j = k_i - h J u_i = h f(...) + h^2 d_i f_t`` and dividing by
-``h`` yields the stage equation above, where ``d_i = sum_j Gamma_ij`` (diagonal included) and
-``c_i = sum_j alpha_ij``. Consequently ``C`` enters with a plus sign and divided by ``h``, and
-``d`` multiplies ``h f_t``. This is exactly the convention of Hairer's Fortran code RODAS
-(``AK_i = f(x + C_i h, y + sum A_ij AK_j) + sum (C_ij/h) AK_j + h D_i f_x`` solved with
-``(1/(h gamma) I - J)``), so coefficients published in that form are used verbatim through
-``_from_transformed``.
+`Gamma` lower triangular (diagonal `gamma`), `u = Gamma k` gives `k = Gamma^-1 u` and
+`(Gamma^-1)_ii = 1/gamma`, so `k_i = u_i / gamma - sum_{j<i} C_ij u_j`. Substituting into
+`k_i - h J sum_{j<=i} Gamma_ij k_j = k_i - h J u_i = h f(...) + h^2 d_i f_t` and dividing by
+`h` yields the stage equation above, where `d_i = sum_j Gamma_ij` (diagonal included) and
+`c_i = sum_j alpha_ij`. Consequently `C` enters with a plus sign and divided by `h`, and
+`d` multiplies `h f_t`. This is exactly the convention of Hairer's Fortran code RODAS
+(`AK_i = f(x + C_i h, y + sum A_ij AK_j) + sum (C_ij/h) AK_j + h D_i f_x` solved with
+`(1/(h gamma) I - J)`), so coefficients published in that form are used verbatim through
+`_from_transformed`.
 
-The classical coefficients are recovered from a tableau by ``Gamma^-1 = diag(1/gamma) - C``,
-``alpha = a Gamma``, ``b = m Gamma`` and ``bhat = (m - m_error) Gamma``.
+The classical coefficients are recovered from a tableau by `Gamma^-1 = diag(1/gamma) - C`,
+`alpha = a Gamma`, `b = m Gamma` and `bhat = (m - m_error) Gamma`.
 
-``w_order`` is the order the method keeps when ``J`` is replaced by an arbitrary matrix (the
-W-method order conditions); ``is_w_method`` tells whether that is the full order.
+`w_order` is the order the method keeps when `J` is replaced by an arbitrary matrix (the
+W-method order conditions); `is_w_method` tells whether that is the full order.
 """
 
 from __future__ import annotations
@@ -64,9 +64,9 @@ class RosenbrockTableau:
 
     @property
     def stiffly_accurate(self) -> bool:
-        """True when ``y_new`` is the last stage argument plus the last stage increment.
+        """True when `y_new` is the last stage argument plus the last stage increment.
 
-        In classical form this is ``b_i = alpha_si + Gamma_si``; transformed, ``m = a_s + e_s``.
+        In classical form this is `b_i = alpha_si + Gamma_si`; transformed, `m = a_s + e_s`.
         """
         s = self.stages
         return bool(
@@ -97,7 +97,7 @@ def _transform(
 
 
 def _lower(rows, s) -> np.ndarray:
-    """Strictly lower (s, s) matrix from sub-diagonal rows ``rows[i-1] = (x_i1, ..., x_i,i-1)``."""
+    """Strictly lower (s, s) matrix from sub-diagonal rows `rows[i-1] = (x_i1, ..., x_i,i-1)`."""
     out = np.zeros((s, s))
     for i, row in enumerate(rows, start=1):
         out[i, : len(row)] = row
@@ -109,8 +109,8 @@ def _from_transformed(
 ) -> RosenbrockTableau:
     """Tableau from coefficients already in the transformed form used here (see module doc).
 
-    ``a`` and ``C`` are given by their sub-diagonal rows (stage 2 first); ``C`` is the matrix
-    that is divided by ``h`` and added with a plus sign, ``d`` multiplies ``h f_t``.
+    `a` and `C` are given by their sub-diagonal rows (stage 2 first); `C` is the matrix
+    that is divided by `h` and added with a plus sign, `d` multiplies `h f_t`.
     """
     c = np.asarray(c, float)
     s = c.size

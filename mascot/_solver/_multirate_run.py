@@ -1,7 +1,7 @@
-"""The loop over the coarse steps of a :class:`Multirate` run, on the host: each coarse step
-is a compiled call for the whole network, and the part of the network that it leaves above
-the tolerance (a different set of agents every step) a second compiled call, padded to one of
-a few sizes so that each size compiles once."""
+"""The loop over the coarse steps of a `Multirate` run, on the host: each coarse step is a
+compiled call for the whole network, and the part of the network that it leaves above the
+tolerance (a different set of agents every step) a second compiled call, padded to one of a
+few sizes so that each size compiles once."""
 
 from __future__ import annotations
 
@@ -14,19 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import MascotError
-from ._network import DENSE_MAX_AGENTS, ClosedLoop
-from ._solver._base import DONE, MAX_STEPS, NON_FINITE, RUNNING, STEP_COLLAPSE
-from ._solver._loop import explicit_unrolled
-from ._solver._multirate import (
-    Multirate,
-    coarse_rosenbrock,
-    coarse_step,
-    evaluate_field,
-    fine_part,
-    peaks,
-)
-from ._solver._refresh import starting_step
+from .._errors import MascotError
+from ._base import DONE, MAX_STEPS, NON_FINITE, RUNNING, STEP_COLLAPSE
+from ._field import AbstractField
+from ._multirate_steps import coarse_rosenbrock, coarse_step, evaluate_field, fine_part, peaks
+from ._refresh import starting_step
 
 # part sizes (a part is padded up to the next one, and each size compiles once): powers of 4
 # from MIN_PART up to QUADRUPLE_MAX, then powers of 2. Small parts cost about the same whatever
@@ -39,19 +31,18 @@ PROGRESS_SECONDS = 0.25
 # Rosenbrock step counting COST_ROSENBROCK explicit ones (per agent: 8 stages, the Jacobian
 # blocks and their inverses, against 12 field evaluations). The interval starts at
 # PROBE_EVERY steps, doubles after each probe that loses, up to PROBE_MAX, and starts again
-# after a switch: a probe costs several steps of the winning kind (a coarse Rosenbrock step of
-# 10^4 agents about 4.5 explicit ones), and at 10^4 agents they had all lost.
+# after a switch: a probe costs several steps of the winning kind.
 PROBE_EVERY, PROBE_MAX, COST_ROSENBROCK = 16, 256, 2.5
 
 
 def probe_interval(every: int, won: bool) -> int:
-    """The number of accepted coarse steps until the next probe, after a probe that ``won``
-    (the run switched kind) or lost, when the last interval was ``every``."""
+    """The number of accepted coarse steps until the next probe, after a probe that `won`
+    (the run switched kind) or lost, when the last interval was `every`."""
     return PROBE_EVERY if won else min(2 * every, PROBE_MAX)
 
 
 def part_size(k: int, n: int) -> int:
-    """The padded size of a part of ``k`` agents in a network of ``n``."""
+    """The padded size of a part of `k` agents in a network of `n`."""
     size = MIN_PART
     while size < k:
         size *= 4 if size < QUADRUPLE_MAX else 2
@@ -60,8 +51,8 @@ def part_size(k: int, n: int) -> int:
 
 @dataclasses.dataclass
 class MultirateState:
-    """What a :class:`Multirate` run hands to ``SimulationResult.from_loop``: the fields of
-    a ``LoopState`` that it reads (one group)."""
+    """What a `Multirate` run hands to `SimulationResult.from_loop`: the fields of a
+    `LoopState` that it reads (one group), and the counts of its parts."""
 
     t: float
     h: float
@@ -85,38 +76,39 @@ class MultirateState:
 
 
 class _Graph:
-    """Who hears whom, on the host: the in-edges of each agent and the agents that hear it."""
+    """Who hears whom, on the host: the edges `(senders, receivers, weights)` of `n` agents
+    (`AbstractField.edges`), the in-edges of each agent and the agents that hear it."""
 
-    def __init__(self, topology):
-        self.n = topology.n
-        snd = np.asarray(topology.senders, np.int64)
-        rcv = np.asarray(topology.receivers, np.int64)
+    def __init__(self, n: int, senders, receivers, weights):
+        self.n = n
+        snd = np.asarray(senders, np.int64)
+        rcv = np.asarray(receivers, np.int64)
         self.senders, self.receivers = snd, rcv
-        self.weights = np.asarray(topology.weights, float)
+        self.weights = np.asarray(weights, float)
         order = np.argsort(snd, kind="stable")
         self.out_ptr = np.searchsorted(snd[order], np.arange(self.n + 1))
         self.out_receivers = rcv[order]
 
     def hearers(self, agents: np.ndarray) -> np.ndarray:
-        """The agents that hear any of ``agents``."""
+        """The agents that hear any of `agents`."""
         if agents.size == 0:
             return agents
         lo, hi = self.out_ptr[agents], self.out_ptr[agents + 1]
         return np.concatenate([self.out_receivers[a:b] for a, b in zip(lo, hi, strict=True)])
 
-    def links(self, idx: np.ndarray, real: int):
-        """How the agents ``idx`` hear each other (their ``real`` first slots; the padding
-        slots, copies of ``idx[0]``, copy its row and are heard by no one): the matrix
-        ``a_{idx[k], idx[l]}`` for a part of at most ``DENSE_MAX_AGENTS``, else the edges
-        ``(senders, receivers, weights)`` in slot positions, padded with edges of weight 0 to
-        a multiple of ``EDGE_BLOCK`` times the part size."""
+    def links(self, idx: np.ndarray, real: int, dense: bool):
+        """How the agents `idx` hear each other (their `real` first slots; the padding slots,
+        copies of `idx[0]`, copy its row and are heard by no one): with `dense`
+        (`AbstractField.dense_links`) the matrix `a_{idx[k], idx[l]}`, else the edges
+        `(senders, receivers, weights)` in slot positions, padded with edges of weight 0 to a
+        multiple of `EDGE_BLOCK` times the part size."""
         pos = np.full(self.n, -1, np.int64)
         pos[idx[:real]] = np.arange(real)
         ps, pr = pos[self.senders], pos[self.receivers]
         keep = (ps >= 0) & (pr >= 0)
         ps, pr, w = ps[keep], pr[keep], self.weights[keep]
         size = idx.size
-        if size <= DENSE_MAX_AGENTS:
+        if dense:
             out = np.zeros((size, size))
             np.add.at(out, (pr, ps), w)
             out[real:] = out[0]
@@ -139,27 +131,26 @@ class _Graph:
 
 
 def run_multirate(
-    closed: ClosedLoop,
-    topology,
-    solver: Multirate,
+    closed: AbstractField,
+    solver,
     t0: float,
     t1: float,
     grid: np.ndarray,
     y0: np.ndarray,
     progress: Callable[[float, float], None] | None = None,
 ) -> MultirateState:
-    """Integrate ``closed`` (one group; ``y0`` its ``(n, W)`` initial state) from ``t0`` to
-    ``t1`` with ``solver``, saving the state at the times ``grid`` (every coarse step that
+    """Integrate `closed` (one group; `y0` its `(n, W)` initial state) from `t0` to `t1` with
+    `solver` (a `Multirate`), saving the state at the times `grid` (every coarse step that
     would pass one ends there)."""
-    if len(closed.groups) != 1:
+    if len(closed.layouts) != 1:
         raise MascotError(
             "solver Multirate needs agents that share one structure (the same regressor "
-            f"functions and dimensions); this network has {len(closed.groups)} kinds of agent"
+            f"functions and dimensions); this network has {len(closed.layouts)} kinds of agent"
         )
     n, width = y0.shape
-    layout = closed.groups[0].layout
-    graph = _Graph(topology)
-    unroll = explicit_unrolled(solver.fine, closed.layouts)
+    layout = closed.layouts[0]
+    graph = _Graph(closed.n, *closed.edges())
+    unroll = solver.fine.pair.unrolled(closed.layouts)
     tab = solver.tableau
     alphas = (
         1.0 / 8.0 if tab.e_low is not None else tab.alpha,
@@ -170,7 +161,7 @@ def run_multirate(
     every = PROBE_EVERY  # accepted steps between probes
     fraction, capacity = solver.shares(n)
     cap = max(MIN_PART, math.ceil(capacity * n))
-    # the step size lets ``fraction`` of the agents through: it is set by the error of the
+    # the step size lets `fraction` of the agents through: it is set by the error of the
     # agent at this rank from the smallest (0-based)
     rank = n - 1 - min(max(1, math.floor(fraction * n)), n - 1)
 
@@ -221,8 +212,7 @@ def run_multirate(
         lost = False  # a probe of the other kind that does not win leaves the step size
         if probe:  # the kind that lets the longer step per cost goes on
             since_probe = 0
-            # a probe that would send more than the capacity loses (at 10^4 agents every
-            # Rosenbrock probe at the explicit step size did)
+            # a probe that would send more than the capacity loses
             won = part.size <= cap and factor / costs[now] > rate
             every = probe_interval(every, won)
             if part.size > cap:
@@ -244,7 +234,8 @@ def run_multirate(
         if part.size:
             size = part_size(part.size, n)
             idx = np.concatenate([part, np.full(size - part.size, part[0])])
-            links = jax.tree.map(jnp.asarray, graph.links(idx, part.size))
+            links = graph.links(idx, part.size, closed.dense_links(size))
+            links = jax.tree.map(jnp.asarray, links)
             hp = h_part[part]
             start = float(np.nanmin(hp)) if np.any(np.isfinite(hp)) else h / 4
             y_new, f_new, u_new, pst, peak_u, peak_x = fine_part(

@@ -1,18 +1,14 @@
 """Values that XLA's CPU compiler computes once instead of once per kernel that reads them.
 
-XLA's CPU compiler splits the vectorised field of Example 2 into a dozen loop fusions (its
-``tanh`` and ``sqrt`` terms end them) and copies a cheap producer into every fusion that reads
-it: each ``sin`` and ``cos`` (the compiled field held 23, one of them of the scalar time, where
-the traced one has 11 and the rewritten one compiles to 8; about 70% of the field's time at
-10^4 agents), and a stage's state ``y + h sum_j a_ij k_j`` (``_field``). A
-quotient is not copied, so :func:`kept` writes a value ``x`` as ``x / (1 + 0 x)``, and
-:func:`once` rewrites an agent's function with each ``sin(x)`` as ``kept(sin(x))``. The
-denominator is exactly 1 for every finite ``x`` (and NaN where ``x`` is NaN or infinite, as
-``sin(x)`` is), so the values are the same (the field of Example 2 bit for bit; elsewhere XLA
-may contract other products into fused multiply-adds where the fusions now differ, a
-rounding-level change); XLA cannot fold the denominator away (``0 x`` is not 0 for
-``x = inf``). The derivatives go through the same rewrite (``d sin = cos dx`` with the
-rewritten ``cos``), so the Jacobian blocks and the backstepping's nested derivatives share the
+XLA's CPU compiler splits a vectorised field into loop fusions and copies a cheap producer into
+every fusion that reads it: each `sin` and `cos` of an agent's model, and a stage's state
+`y + h sum_j a_ij k_j` (`_solver._field`). A quotient is not copied, so `kept` writes a value
+`x` as `x / (1 + 0 x)`, and `once` rewrites an agent's function with each `sin(x)` as
+`kept(sin(x))`. The denominator is exactly 1 for every finite `x` (and NaN where `x` is NaN or
+infinite, as `sin(x)` is), so the values are the same up to the fused multiply-adds that XLA
+may form differently where the fusions differ; XLA cannot fold the denominator away (`0 x` is
+not 0 for `x = inf`). The derivatives go through the same rewrite (`d sin = cos dx` with the
+rewritten `cos`), so the Jacobian blocks and the backstepping's nested derivatives share the
 values too. Only the CPU backend is rewritten.
 """
 
@@ -29,14 +25,14 @@ try:  # the jaxpr types, public in jax.extend.core (not in every JAX the require
     from jax.extend import core
 
     JAXPR_TYPES = hasattr(core, "Literal") and hasattr(core, "ClosedJaxpr")
-except ImportError:  # an older JAX: ``once`` leaves functions as they are
+except ImportError:  # an older JAX: `once` leaves functions as they are
     JAXPR_TYPES = False
 
 
 def kept(x):
-    """``x`` as the quotient ``x / (1 + 0 x)``: a value XLA's CPU compiler computes once,
-    however many fusions read it (``x`` itself elsewhere). Equal to ``x`` for a finite
-    floating ``x``; NaN where ``x`` is infinite (non-finite either way)."""
+    """`x` as the quotient `x / (1 + 0 x)`: a value XLA's CPU compiler computes once,
+    however many fusions read it (`x` itself elsewhere). Equal to `x` for a finite
+    floating `x`; NaN where `x` is infinite (non-finite either way)."""
     if jax.default_backend() != "cpu":
         return x
     return x / (1.0 + 0.0 * x)
@@ -69,7 +65,7 @@ _INLINE = ("pjit", "jit", "closed_call")
 
 
 def _run(jaxpr: core.Jaxpr, consts, *args):
-    """Evaluate ``jaxpr`` with the sines and cosines rewritten (inlining nested ``jit``s)."""
+    """Evaluate `jaxpr` with the sines and cosines rewritten (inlining nested `jit`s)."""
     env: dict = {}
 
     def read(v):
@@ -99,13 +95,13 @@ def _run(jaxpr: core.Jaxpr, consts, *args):
 
 
 def once(fn):
-    """``fn`` with each sine and cosine it computes (its derivatives' included) computed once
-    by XLA's CPU compiler (see the module docstring). ``fn`` takes and returns pytrees; its
+    """`fn` with each sine and cosine it computes (its derivatives' included) computed once
+    by XLA's CPU compiler (see the module docstring). `fn` takes and returns pytrees; its
     arguments other than JAX and NumPy arrays are held fixed (the arrays are traced). The
-    rewrite reaches into nested ``jit``s; sines inside ``cond``, ``scan``, ``while_loop``,
-    custom derivatives or ``checkpoint`` are left as they are (the same values, computed as
+    rewrite reaches into nested `jit`s; sines inside `cond`, `scan`, `while_loop`,
+    custom derivatives or `checkpoint` are left as they are (the same values, computed as
     often as XLA chooses), as are the equations' source names. Elsewhere than on the CPU (or
-    with a JAX whose ``jax.extend.core`` lacks the jaxpr types), ``fn`` itself."""
+    with a JAX whose `jax.extend.core` lacks the jaxpr types), `fn` itself."""
 
     @functools.wraps(fn)
     def wrapped(*args):

@@ -1,11 +1,10 @@
-"""Importing modules while XLA compiles.
+"""Importing the modules that write the results while XLA compiles.
 
-A cold ``mascot run`` or ``mascot reproduce`` spends seconds in XLA compiling the integration
-loop, with the interpreter lock released, and then about 0.9 s importing what writes the
-results (xarray, netCDF4, matplotlib). :class:`Preload` does those imports on a
-thread during that compilation. It waits for JAX's event at the start of the loop's backend
-compilation, and for the second loop of a switching run to be traced (``_compile``): importing
-during a tracing would slow the tracing down by as much as it saves.
+A cold run spends seconds in XLA compiling the integration loop, with the interpreter lock
+released, and then imports what writes the results (xarray, netCDF4, matplotlib). `Preload`
+does those imports on a thread during that compilation. It waits for JAX's event at the start
+of the loop's backend compilation, and for the second loop of a switching run to be traced
+(`_compile`): importing during a tracing would slow the tracing down by as much as it saves.
 """
 
 from __future__ import annotations
@@ -25,10 +24,14 @@ WRITER_MODULES = (
 
 
 class Preload:
-    """Import ``modules`` on a background thread once the integration loop's compilation has
-    started, or at :meth:`join`, whichever comes first (a loop found in the compilation cache
-    is not compiled). A failed import is left for the real import in the main thread to
-    report."""
+    """Import `modules` on a background thread once the integration loop's compilation has
+    started, or at `join`, whichever comes first (a loop found in the compilation cache is not
+    compiled). A failed import is left for the real import in the main thread to report.
+
+    **Arguments:**
+
+    - `modules`: the module names, imported in this order.
+    """
 
     _import = staticmethod(importlib.import_module)
 

@@ -1,27 +1,21 @@
-"""XLA settings that mascot's compiled loops depend on for their speed.
+"""XLA settings that mascot's compiled loops depend on for their speed (the reasons are in
+docs/design.md).
 
-The closed loop is many small array operations inside one long ``while`` loop. XLA's newer
-CPU fusion emitters compile such a loop about 1.5 times slower and run it no faster (Example 1:
-2.9 s instead of 4.2 s of compilation, the third-order network 11 s instead of 17 s and 25 %
-faster steps; see the README's Performance section), so mascot switches them off for the CPU
-when it is imported before JAX has created its backends. A choice the user made in
-``XLA_FLAGS`` always wins, and ``MASCOT_XLA_DEFAULTS=off`` leaves ``XLA_FLAGS`` (and
-``PJRT_NPROC``, below) alone.
-GPU compilation is not affected. It also runs the CPU client's kernels on one thread
-(``PJRT_NPROC=1``, see :data:`ENV_DEFAULTS`) unless the user set ``PJRT_NPROC`` or ``NPROC``:
-networks of thousands of agents run faster on all cores (10^4 agents on 2 cores: 1.4 s
-instead of 2.1 s, with ``PJRT_NPROC=2``). Runs dominated by arithmetic rather than by the number of
-operations (ensembles, networks of thousands of agents) are about 12 % faster with the default
-emitters: ``MASCOT_XLA_DEFAULTS=off`` before the import restores them.
+`configure` runs when mascot is imported, before JAX has created its backends:
 
-With jaxlib 0.8.1 and later it also switches off XLA's YNNPACK library fusions
-(``--xla_cpu_experimental_ynn_fusion_type=``), which XLA uses for the reductions of batched
-shapes: for mascot's small arrays the library calls cost more than the loops they replace
-(Example 2, 16 ensemble members to t1 = 30: 10.2 s instead of 9.05 s; 10^4 agents: 1.2 s
-instead of 1.4 s for the first 0.1 s). A single run's program contains none of them, and its
-compiled program is the same with the flag. Each flag is added only for a jaxlib that knows it
-(an unknown flag in ``XLA_FLAGS`` aborts the process): :data:`CPU_FLAGS` holds the first
-version of each.
+- it switches XLA's CPU fusion emitters off (`--xla_cpu_use_fusion_emitters=false`): the closed
+  loop is many small array operations inside one long `while` loop, which the newer emitters
+  compile more slowly and run no faster;
+- it switches XLA's YNNPACK library fusions off (`--xla_cpu_experimental_ynn_fusion_type=`),
+  which replace the reductions of batched shapes by library calls that cost more than the
+  loops for mascot's small arrays;
+- it runs the CPU client's kernels on one thread (`PJRT_NPROC=1`, `ENV_DEFAULTS`) unless the
+  user set `PJRT_NPROC` or `NPROC`.
+
+A choice the user made in `XLA_FLAGS` always wins, and `MASCOT_XLA_DEFAULTS=off` leaves
+`XLA_FLAGS` and `PJRT_NPROC` alone. GPU compilation is not affected. Each flag is added only
+for a jaxlib that knows it (an unknown flag in `XLA_FLAGS` aborts the process): `CPU_FLAGS`
+holds the first version of each.
 """
 
 from __future__ import annotations
@@ -37,17 +31,16 @@ CPU_FLAGS = (
 
 # One thread for the CPU client's task runner. XLA's CPU runtime runs a sequence of kernels
 # that touches any buffer over 512 bytes as a dataflow graph on that runner, handing small
-# kernels between threads; for mascot's loops (many kernels of microseconds each) running
-# them in order on one thread is faster: Example 2 0.56 -> 0.46 s, and an explicit step of
-# Example 1 that reads the output times 47 -> 24 us. Read by the client when it is created.
+# kernels between threads; mascot's loops (many kernels of microseconds each) run faster in
+# order on one thread. Read by the client when it is created.
 ENV_DEFAULTS = {"PJRT_NPROC": "1"}
 # other names for the same setting: a user's value of any of them wins
 _ENV_ALIASES = {"PJRT_NPROC": ("PJRT_NPROC", "NPROC")}
 
 
 def _jaxlib_version() -> tuple[int, ...]:
-    """The installed jaxlib's version as numbers (``0.10.2`` -> ``(0, 10, 2)``; a pre-release
-    one below its release, ``0.8.1rc1`` -> ``(0, 8, 0)``), ``(0,)`` when it cannot be read
+    """The installed jaxlib's version as numbers (`0.10.2` -> `(0, 10, 2)`; a pre-release
+    one below its release, `0.8.1rc1` -> `(0, 8, 0)`), `(0,)` when it cannot be read
     (then no flag is added)."""
     from importlib import metadata
 
@@ -74,7 +67,7 @@ def _backends_started() -> bool:
 
 
 def configure() -> list[str]:
-    """Add :data:`CPU_FLAGS` to ``XLA_FLAGS`` and set :data:`ENV_DEFAULTS` where the user has
+    """Add `CPU_FLAGS` to `XLA_FLAGS` and set `ENV_DEFAULTS` where the user has
     not set them; return what was added (empty when too late, switched off, or already
     chosen)."""
     if os.environ.get("MASCOT_XLA_DEFAULTS", "").strip().lower() in ("off", "0", "false", "no"):
@@ -102,7 +95,7 @@ _DEFAULTED: set[str] = set()  # the ENV_DEFAULTS that configure() set (not the u
 def use_every_core() -> bool:
     """Let the CPU client run calls on every core, for a process that runs an ensemble (its
     workers run at once only on a client with a thread for each): undo the one-thread
-    default where :func:`configure` set it and no backend has started yet. Returns whether it
+    default where `configure` set it and no backend has started yet. Returns whether it
     did."""
     if "PJRT_NPROC" not in _DEFAULTED or _backends_started():
         return False
@@ -119,7 +112,7 @@ def cores() -> int:
 
 
 def client_threads() -> int:
-    """The threads the CPU client runs compiled calls on: ``PJRT_NPROC`` (or ``NPROC``) where
+    """The threads the CPU client runs compiled calls on: `PJRT_NPROC` (or `NPROC`) where
     set, else every core (JAX's default)."""
     for name in _ENV_ALIASES["PJRT_NPROC"]:
         value = os.environ.get(name, "").strip()

@@ -1,0 +1,79 @@
+"""The driver of a single-rate run: the compiled loop called in rounds of steps, and the loop
+of the other kind of step compiled on a thread meanwhile (`_runtime._compile`).
+
+A run advances in rounds of steps, not of simulated time: a round that ended at a fixed time
+would cut a step short there, and in an ensemble make every member wait for the slowest one
+over each piece. The first round takes `FIRST_ROUND_STEPS` steps; a round that took less than
+`ROUND_SECONDS` doubles the next one, up to `MAX_ROUND_STEPS`. Progress is reported after
+each.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import numpy as np
+
+from .._runtime._compile import CompileAhead
+from ._loop import KINDS, compiled_advance
+from ._state import initial_state, unfinished_on_host
+
+FIRST_ROUND_STEPS, MAX_ROUND_STEPS, ROUND_SECONDS = 64, 1 << 16, 1.0
+
+
+def next_round(steps: int, seconds: float) -> int:
+    """The length of the round after one of `steps` steps that took `seconds`."""
+    return min(2 * steps, MAX_ROUND_STEPS) if seconds < ROUND_SECONDS else steps
+
+
+def compile_other_kind(problem, solver, state, t_end) -> CompileAhead | None:
+    """For a solver of two kinds, a started `CompileAhead` of the loop of the kind of step
+    that `state` does not start with (the loop with the longer compilation is traced
+    first); None for a solver of one kind. Call its `go` once the first call of the run's own
+    loop has returned."""
+    if len(solver.kinds) == 1:
+        return None
+    kind = KINDS[1 - int(state.stiff)]
+    lead = solver.longest_kind(problem.layouts) == kind
+    ahead = CompileAhead(
+        lambda: compiled_advance(problem, solver, state, t_end, state.steps, kind), kind, lead=lead
+    )
+    ahead.start()
+    return ahead
+
+
+def run_rounds(solver, problem, t0, t1, grid, y0, *, progress=None, compiled=None):
+    """`AbstractSolver.integrate` for a solver with a compiled loop: the loop in rounds of
+    steps, each kind of step in a loop of its own.
+
+    **Returns:** `(state, {})`: the final `LoopState` and no statistics of its own.
+    """
+    state = initial_state(problem.layouts, t0, y0, grid, stiff=solver.starts_stiff)
+    t_end, per_round = jax.device_put(np.asarray(t1, float)), FIRST_ROUND_STEPS
+    other = compile_other_kind(problem, solver, state, t_end)
+    warmed = False
+    going, steps = True, 0  # t0 < t1: the first point is due
+    while going:
+        started = time.perf_counter()
+        kind = None if len(solver.kinds) == 1 else KINDS[int(state.stiff)]
+        if other is not None and kind == other.kind:
+            other.join()
+        limit = np.asarray(steps + per_round, np.int64)
+        state = compiled_advance(problem, solver, state, t_end, limit, kind)
+        if other is not None:
+            other.go()  # the run's first loop is compiled: the other one traces now
+        if not warmed and (other is None or not other.is_alive()):
+            if compiled is not None:
+                compiled()
+            warmed = True
+        going, steps = unfinished_on_host(state, t1), int(state.steps)
+        per_round = next_round(per_round, time.perf_counter() - started)
+        if progress is not None:
+            progress(float(state.t), t1)
+    if other is not None:
+        other.join()
+    return state, {}
+
+
+__all__ = ["FIRST_ROUND_STEPS", "MAX_ROUND_STEPS", "compile_other_kind", "next_round", "run_rounds"]
