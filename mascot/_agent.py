@@ -4,15 +4,14 @@
     x'_{i,m} = g_{i,m} u_i       + theta_i^T phi_{i,m}(x_{i,1..m}) + tau_{i,m}(t)
     y_i = x_{i,1}
 
-An :class:`Agent` bundles what the controller knows (its regressor, :class:`AbstractRegressor`)
-with plant data it never sees (the gains ``g``, the parameters ``theta`` and the disturbance
-``tau``). The controller is only ever handed ``agent.regressor``.
+An [`mascot.Agent`][] bundles what the controller knows (its regressor,
+[`mascot.AbstractRegressor`][]) with plant data it never sees (the gains `g`, the parameters
+`theta` and the disturbance `tau`). The controller is only ever handed `agent.regressor`.
 """
 
 from __future__ import annotations
 
 import abc
-import math
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -25,28 +24,28 @@ from ._errors import ModelError
 
 
 class AbstractRegressor(eqx.Module):
-    """The known regressors ``phi_{i,l}: R^l -> R^p`` of one agent, for ``l = 1..order``."""
+    """The known regressors `phi_{i,l}: R^l -> R^p` of one agent, for `l = 1..order`."""
 
     @property
     @abc.abstractmethod
     def order(self) -> int:
-        """The order ``m`` (number of steps)."""
+        """The order `m` (number of steps)."""
 
     @property
     @abc.abstractmethod
     def dim(self) -> int:
-        """``p = dim(theta_i)``."""
+        """`p = dim(theta_i)`."""
 
     @abc.abstractmethod
     def __call__(self, l: int, x: Float[Array, " l"]) -> Float[Array, " p"]:
-        """``phi_{i,l}(x_{i,1..l})`` for the 1-based step ``l`` (a Python int)."""
+        """`phi_{i,l}(x_{i,1..l})` for the 1-based step `l` (a Python int)."""
 
 
 class FunctionRegressor(AbstractRegressor):
     """Regressors given as JAX-traceable callables, one per step.
 
-    ``functions[l-1](x)`` receives ``x_{1..l}`` (shape ``(l,)``) and returns shape ``(p,)`` (or a
-    scalar when ``p = 1``). Agents whose regressors are the *same* function objects are
+    `functions[l-1](x)` receives `x_{1..l}` (shape `(l,)`) and returns shape `(p,)` (or a
+    scalar when `p = 1`). Agents whose regressors are the *same* function objects are
     vectorised together.
     """
 
@@ -89,15 +88,15 @@ class FunctionRegressor(AbstractRegressor):
 
 
 class AbstractDisturbance(eqx.Module):
-    """The unknown bounded disturbances ``tau_{i,1..m}(t)`` of one agent (Assumption 1)."""
+    """The unknown bounded disturbances `tau_{i,1..m}(t)` of one agent (Assumption 1)."""
 
     @abc.abstractmethod
     def __call__(self, t: Float[ArrayLike, ""]) -> Float[Array, " m"]:
-        """All ``m`` disturbances at time ``t``."""
+        """All `m` disturbances at time `t`."""
 
 
 class Sinusoid(AbstractDisturbance):
-    """``tau_l(t) = amplitude_l sin(frequency_l t + phase_l)``."""
+    """`tau_l(t) = amplitude_l sin(frequency_l t + phase_l)`."""
 
     amplitude: Float[Array, " m"]
     frequency: Float[Array, " m"]
@@ -115,7 +114,7 @@ class Sinusoid(AbstractDisturbance):
 
 
 class FunctionDisturbance(AbstractDisturbance):
-    """Disturbances from a JAX-traceable callable ``fn(t) -> (m,)``."""
+    """Disturbances from a JAX-traceable callable `fn(t) -> (m,)`."""
 
     fn: Callable[[Array], Array] = eqx.field(static=True)
 
@@ -139,8 +138,8 @@ def _finite_vector(owner: str, name: str, value: ArrayLike) -> np.ndarray:
 
 
 class Agent(eqx.Module):
-    """One agent of eq. (1): ``regressor`` (known to the controller) and the plant data
-    ``gains`` (``g_{i,1..m}``, nonzero, any sign), ``theta`` (``theta_i``) and ``disturbance``."""
+    """One agent of eq. (1): `regressor` (known to the controller) and the plant data
+    `gains` (`g_{i,1..m}`, nonzero, any sign), `theta` (`theta_i`) and `disturbance`."""
 
     regressor: AbstractRegressor
     gains: Float[Array, " m"]
@@ -195,7 +194,7 @@ class Agent(eqx.Module):
         return self.regressor.dim
 
     def dynamics(self, x: Float[Array, " m"], u: Float[ArrayLike, ""], t) -> Float[Array, " m"]:
-        """Eq. (1): ``x'`` of the plant for input ``u`` at time ``t``."""
+        """Eq. (1): `x'` of the plant for input `u` at time `t`."""
         m = self.order
         drive = jnp.concatenate([x[1:], jnp.reshape(u, (1,))])
         phis = jnp.stack([self.regressor(l, x[:l]) for l in range(1, m + 1)])
@@ -204,7 +203,7 @@ class Agent(eqx.Module):
 
 
 def check_same_order(agents: Sequence[Agent]) -> int:
-    """The common order ``m`` of ``agents``; a ModelError names the first agent that differs."""
+    """The common order `m` of `agents`; a ModelError names the first agent that differs."""
     if len(agents) == 0:
         raise ModelError("agents is empty; a network needs at least one agent")
     for i, a in enumerate(agents, start=1):
@@ -217,7 +216,3 @@ def check_same_order(agents: Sequence[Agent]) -> int:
                 f"agent {i} has order {a.order} but agent 1 has order {m}; one network has one m"
             )
     return m
-
-
-def is_finite_number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)

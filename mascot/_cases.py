@@ -1,35 +1,29 @@
 """The paper's three simulation cases (Section IV), as scenario descriptions (the shipped
-scenario files ``scenarios/example1_s1.toml``, ``example1_s2.toml`` and ``example2.toml``).
+scenario files `scenarios/example1_s1.toml`, `example1_s2.toml` and `example2.toml`).
 
-The topology figures are missing from the paper; ALGORITHM.md section 6 fixes them (``j -> i``:
-i hears j): S1 and Example 2 ``1->2, 2->1, 2->3, 3->4, 4->5, 1->5``; S2 the same without
-``2->1`` so that vessel 1 is the root. The horizon defaults to 30 s. Random initial values are
-drawn from ``seed`` and recorded.
+The topology figures are missing from the paper; docs/algorithm.md section 6 fixes them (`j -> i`:
+i hears j): S1 and Example 2 `1->2, 2->1, 2->3, 3->4, 4->5, 1->5`; S2 the same without
+`2->1` so that vessel 1 is the root. The horizon defaults to 30 s. Random initial values are
+drawn from `seed` and recorded.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from ._errors import MascotError
+from ._scenario._load import scenario_from_dict
 from ._scenario._scenario import Scenario
-from ._scenario._spec import scenario_from_dict
 from ._scenario._templates import example_spec
-
-PI = math.pi
-S1_EDGES = [[1, 2], [2, 1], [2, 3], [3, 4], [4, 5], [1, 5]]
-S2_EDGES = [[1, 2], [2, 3], [3, 4], [4, 5], [1, 5]]
-HALF_PI = {"uniform": [-PI / 2, PI / 2]}
 
 PAPER_CASES = ("example1_s1", "example1_s2", "example2")
 
 
 def paper_case_spec(name: str, *, t1: float = 30.0, seed: int = 0) -> dict[str, Any]:
-    """The scenario document of one paper case: ``example1_s1``, ``example1_s2``, ``example2``.
+    """The scenario document of one paper case: `example1_s1`, `example1_s2`, `example2`.
 
-    It is the shipped scenario file ``scenarios/<name>.toml`` (written with custom expressions
-    only) with ``t1`` and ``seed`` set, so ``mascot reproduce`` and ``mascot run`` on that file
+    It is the shipped scenario file `scenarios/<name>.toml` (written with custom expressions
+    only) with `t1` and `seed` set, so `mascot reproduce` and `mascot run` on that file
     build the same computation."""
     if name not in PAPER_CASES:
         raise MascotError(f"unknown paper case {name!r}; one of {', '.join(PAPER_CASES)}")
@@ -41,16 +35,16 @@ def paper_case_spec(name: str, *, t1: float = 30.0, seed: int = 0) -> dict[str, 
 
 def third_order_spec(*, t1: float = 20.0) -> dict[str, Any]:
     """A third-order network of 4 agents on a ring (not from the paper; case C1): the agents of
-    :func:`mascot.third_order_agent`, ``lambda`` with a triple root at -1
-    (``scenarios/third_order.toml``)."""
+    [`mascot.third_order_agent`][], `lambda` with a triple root at -1
+    (`scenarios/third_order.toml`)."""
     spec = example_spec("third_order")
     spec["t1"] = t1
     return spec
 
 
 def random_example2_spec(n: int, *, t1: float, seed: int = 0, points: int = 21) -> dict[str, Any]:
-    """``n`` Example-2 agents (``phi_1 = cos x1``, ``phi_2 = x1 sin x2``) with per-agent gains,
-    parameters and disturbances that vary with the index ``i``, on a random digraph without a
+    """`n` Example-2 agents (`phi_1 = cos x1`, `phi_2 = x1 sin x2`) with per-agent gains,
+    parameters and disturbances that vary with the index `i`, on a random digraph without a
     root (mean in-degree 2), random initial values: the network of the scale benchmark and of
     the coupling tests (not from the paper)."""
     return {
@@ -83,8 +77,8 @@ def paper_scenario(
     rtol: float | None = None,
     atol: float | None = None,
 ) -> Scenario:
-    """The :class:`Scenario` of one paper case (see :func:`paper_case_spec`); ``rtol`` and
-    ``atol`` override the solver's default tolerances."""
+    """The [`mascot.Scenario`][] of one paper case (see [`mascot.paper_case_spec`][]); `rtol` and
+    `atol` override the solver's default tolerances."""
     spec = paper_case_spec(name, t1=t1, seed=seed)
     solver = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
     if solver:

@@ -1,7 +1,7 @@
-"""Smoothing schedules ``epsilon_i(t)`` of the robust terms (the paper, eq. (3)).
+"""Smoothing schedules `epsilon_i(t)` of the robust terms (the paper, eq. (5)).
 
-``epsilon`` must be positive and smooth with a finite integral over ``[0, inf)``. The robust
-term ``zeta tanh(eta z / epsilon)`` gets steeper as ``epsilon`` shrinks, which is what makes the
+`epsilon` must be positive and smooth with a finite integral over `[0, inf)`. The robust
+term `zeta tanh(eta z / epsilon)` gets steeper as `epsilon` shrinks, which is what makes the
 closed loop stiff late in a run.
 """
 
@@ -23,23 +23,23 @@ def _positive(owner: str, name: str, value: float) -> None:
 
 
 class AbstractEpsilon(eqx.Module):
-    """A schedule ``epsilon(t) > 0`` with ``int_0^inf epsilon(t) dt < inf``."""
+    """A schedule `epsilon(t) > 0` with `int_0^inf epsilon(t) dt < inf`."""
 
     @abc.abstractmethod
     def __call__(self, t: Float[ArrayLike, ""]) -> Float[Array, ""]:
-        """Evaluate ``epsilon(t)``."""
+        """Evaluate `epsilon(t)`."""
 
     @abc.abstractmethod
     def integral(self) -> float:
-        """``int_0^inf epsilon(t) dt`` (the paper's bound ``bar epsilon_i``)."""
+        """`int_0^inf epsilon(t) dt` (the paper's bound `bar epsilon_i`)."""
 
     def reciprocal(self, t: Float[ArrayLike, ""]) -> Float[Array, ""]:
-        """``1 / epsilon(t)``, the slope of the robust term ``tanh(eta z / epsilon)``.
+        """`1 / epsilon(t)`, the slope of the robust term `tanh(eta z / epsilon)`.
 
         A schedule with a closed form overrides it: the compiled field then evaluates one
-        transcendental function for ``1/epsilon`` and its time derivatives (the controller
-        differentiates ``alpha_l`` in ``t``) instead of separate ones for ``epsilon``,
-        ``1/epsilon`` and ``1/epsilon^2``."""
+        transcendental function for `1/epsilon` and its time derivatives (the controller
+        differentiates `alpha_l` in `t`) instead of separate ones for `epsilon`,
+        `1/epsilon` and `1/epsilon^2`."""
         return 1.0 / self(t)
 
     def to_dict(self) -> dict:
@@ -48,7 +48,7 @@ class AbstractEpsilon(eqx.Module):
 
 
 class ExponentialDecay(AbstractEpsilon):
-    """``epsilon(t) = scale * exp(-rate t)``; the paper uses ``exp(-0.05 t)``."""
+    """`epsilon(t) = scale * exp(-rate t)`; the paper uses `exp(-0.05 t)`."""
 
     rate: float = 0.05
     scale: float = 1.0
@@ -68,7 +68,7 @@ class ExponentialDecay(AbstractEpsilon):
 
 
 class RationalDecay(AbstractEpsilon):
-    """``epsilon(t) = scale / (1 + rate t)^2``: decays like ``t^-2``, much slower than an
+    """`epsilon(t) = scale / (1 + rate t)^2`: decays like `t^-2`, much slower than an
     exponential, so the loop stiffens more gently."""
 
     rate: float = 0.1

@@ -18,86 +18,27 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int, Shaped
 
 from ._errors import MascotError, TopologyError
+from ._graph_dict import adjacency_edges, read_graph_table
+from ._graph_edges import checked_fields, edges_from_list
+from ._graph_generators import (
+    complete_edges,
+    is_index,
+    path_edges,
+    random_edges,
+    ring_edges,
+    star_edges,
+)
+from ._graph_reach import (
+    candidate_root,
+    has_neighbour,
+    reachable,
+    spanning_tree_problem,
+    spanning_tree_roots,
+    two_roots_message,
+)
 
 if TYPE_CHECKING:  # networkx loads when a topology is converted from or to it
     import networkx as nx
-
-_THEOREM = "the graph has no directed spanning tree, which Theorem 1 requires"
-
-
-def _is_index(x: object) -> bool:
-    return isinstance(x, int | np.integer) and not isinstance(x, bool | np.bool_)
-
-
-def _agents(agents: Sequence[int], limit: int = 10) -> str:
-    """Formats 1-based agent numbers as `2, 4, 7`, truncating long lists."""
-    head = ", ".join(str(int(a)) for a in agents[:limit])
-    return head if len(agents) <= limit else f"{head}, ... ({len(agents)} agents in all)"
-
-
-def _two_roots_message(roots: Sequence[int]) -> str:
-    return (
-        f"{_THEOREM}: agents {_agents(roots)} have no neighbour (in-degree 0); a directed "
-        "spanning tree allows at most one. Give all but one of them an incoming edge."
-    )
-
-
-def _traverse(indptr: list[int], indices: list[int], start: int, seen: bytearray) -> list[int]:
-    """Marks in `seen` and returns the vertices reachable from `start` not yet seen (0-based)."""
-    if seen[start]:
-        return []
-    seen[start] = 1
-    stack, found = [start], [start]
-    while stack:
-        v = stack.pop()
-        for w in indices[indptr[v] : indptr[v + 1]]:
-            if not seen[w]:
-                seen[w] = 1
-                stack.append(w)
-                found.append(w)
-    return found
-
-
-def _strong_components(n: int, indptr: list[int], indices: list[int]) -> list[int]:
-    """Tarjan's algorithm, iterative; returns the component label of every vertex."""
-    index, low, comp = [-1] * n, [0] * n, [-1] * n
-    on_stack, stack, counter, n_comp = bytearray(n), [], 0, 0
-    for root in range(n):
-        if index[root] != -1:
-            continue
-        index[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on_stack[root] = 1
-        work = [[root, indptr[root]]]
-        while work:
-            frame = work[-1]
-            v, pos = frame
-            if pos < indptr[v + 1]:
-                frame[1] += 1
-                w = indices[pos]
-                if index[w] == -1:
-                    index[w] = low[w] = counter
-                    counter += 1
-                    stack.append(w)
-                    on_stack[w] = 1
-                    work.append([w, indptr[w]])
-                elif on_stack[w]:
-                    low[v] = min(low[v], index[w])
-                continue
-            work.pop()
-            if work:
-                u = work[-1][0]
-                low[u] = min(low[u], low[v])
-            if low[v] == index[v]:
-                while True:
-                    w = stack.pop()
-                    on_stack[w] = 0
-                    comp[w] = n_comp
-                    if w == v:
-                        break
-                n_comp += 1
-    return comp
 
 
 @functools.partial(jax.jit, static_argnames="n")
@@ -116,8 +57,11 @@ def _neighbour_sum(
 class Topology(eqx.Module):
     """A weighted directed communication graph over agents `1..n` (paper Section II).
 
-    Build one with [`Topology.from_edges`][], [`Topology.from_adjacency`][] or
-    [`Topology.from_networkx`][]. The fields hold the edges 0-based, sorted by
+    Build one with [`Topology.from_edges`][], [`Topology.from_adjacency`][],
+    [`Topology.from_networkx`][] or [`Topology.from_dict`][], as a standard graph
+    ([`Topology.path`][], [`Topology.ring`][], [`Topology.star`][], [`Topology.complete`][]), a
+    random one ([`Topology.random`][]) or a graph of the paper ([`Topology.paper_s1`][],
+    [`Topology.paper_s2`][]). The fields hold the edges 0-based, sorted by
     (receiver, sender), as read-only NumPy arrays: edge `k` is `senders[k] -> receivers[k]`
     with weight `weights[k] = a_ij > 0`.
 
@@ -136,59 +80,7 @@ class Topology(eqx.Module):
         in any order. This is the low-level form (the fields); error messages still number
         agents from 1, like the rest of the API. Most code wants [`Topology.from_edges`][].
         """
-        if not _is_index(n) or n < 1:
-            raise TopologyError(f"n must be an integer >= 1 (the number of agents), got {n!r}")
-        n = int(n)
-        s, r = np.asarray(senders), np.asarray(receivers)
-        try:
-            w = np.asarray(weights, dtype=np.float64)
-        except (TypeError, ValueError) as e:
-            raise TopologyError(f"weights must be real numbers, got {weights!r}") from e
-        for name, a in (("senders", s), ("receivers", r)):
-            if a.size and a.dtype.kind not in "iu":
-                raise TopologyError(f"{name} must hold integer agent indices, got dtype {a.dtype}")
-        s, r = s.astype(np.int64).reshape(-1), r.astype(np.int64).reshape(-1)
-        w = w.reshape(-1)
-        if not (s.shape == r.shape == w.shape):
-            raise TopologyError(
-                "senders, receivers and weights must have one entry per edge, got lengths "
-                f"{s.size}, {r.size} and {w.size}"
-            )
-        for name, a in (("senders", s), ("receivers", r)):
-            bad = np.flatnonzero((a < 0) | (a >= n))
-            if bad.size:
-                k = int(bad[0])
-                raise TopologyError(
-                    f"{name}[{k}] = {int(a[k])} is not a 0-based agent index in 0..{n - 1} (n={n})"
-                )
-        loops = np.flatnonzero(s == r)
-        if loops.size:
-            a = int(s[loops[0]]) + 1
-            raise TopologyError(
-                f"edge {a} -> {a} is a self-loop: agent {a} would hear itself; the paper has "
-                "a_ii = 0, so remove it"
-            )
-        bad = np.flatnonzero(~(np.isfinite(w) & (w > 0)))
-        if bad.size:
-            k = int(bad[0])
-            raise TopologyError(
-                f"edge {int(s[k]) + 1} -> {int(r[k]) + 1} has weight {float(w[k])!r}; every "
-                "weight a_ij must be finite and > 0 (leave an edge out instead of weighting it 0)"
-            )
-        key = r * n + s
-        order = np.argsort(key, kind="stable")
-        key, s, r, w = key[order], s[order], r[order], w[order]
-        dup = np.flatnonzero(key[1:] == key[:-1])
-        if dup.size:
-            pairs = sorted({(int(s[k]) + 1, int(r[k]) + 1) for k in dup})
-            listed = ", ".join(f"{j} -> {i}" for j, i in pairs[:5])
-            more = f" and {len(pairs) - 5} more" if len(pairs) > 5 else ""
-            what = "edge" if len(pairs) == 1 else "edges"
-            verb = "appears" if len(pairs) == 1 else "appear"
-            raise TopologyError(
-                f"duplicate {what}: {listed}{more} {verb} more than once; give each edge j -> i "
-                "once (add the weights if one edge was meant)"
-            )
+        n, s, r, w = checked_fields(n, senders, receivers, weights)
         for a in (s, r, w):
             a.setflags(write=False)
         self.n, self.senders, self.receivers, self.weights = n, s, r, w
@@ -213,61 +105,7 @@ class Topology(eqx.Module):
         - `n`: the number of agents; default: the largest agent index in `edges`.
         - `weights`: one weight per edge, for edges given as pairs.
         """
-        if isinstance(edges, np.ndarray) and edges.ndim == 2 and edges.shape[1] in (2, 3):
-            idx = edges[:, :2]
-            if idx.dtype.kind == "f" and np.all(np.isfinite(idx) & (idx == np.round(idx))):
-                idx = idx.astype(np.int64)
-            if idx.size and idx.dtype.kind not in "iu":
-                raise TopologyError(
-                    f"edges must name agents by integers 1..n, got an array of dtype {idx.dtype}"
-                )
-            s, r = idx[:, 0].astype(np.int64), idx[:, 1].astype(np.int64)
-            given = edges[:, 2] if edges.shape[1] == 3 else None
-        else:
-            s_list, r_list, w_list = [], [], []
-            for k, row in enumerate(edges):
-                items = tuple(row) if isinstance(row, Sequence | np.ndarray) else ()
-                if len(items) not in (2, 3):
-                    raise TopologyError(
-                        f"edges[{k}] = {row!r} is not a (j, i) pair or (j, i, w) triple"
-                    )
-                for x in items[:2]:
-                    if not _is_index(x):
-                        raise TopologyError(
-                            f"edges[{k}] = {row!r} names agent {x!r}, which is not an integer; "
-                            "agents are numbered 1..n"
-                        )
-                s_list.append(int(items[0]))
-                r_list.append(int(items[1]))
-                w_list.append(items[2] if len(items) == 3 else None)
-            s, r = np.asarray(s_list, np.int64), np.asarray(r_list, np.int64)
-            has_w = any(x is not None for x in w_list)
-            given = [1.0 if x is None else x for x in w_list] if has_w else None
-        if weights is not None:
-            if given is not None:
-                raise TopologyError("give weights either in (j, i, w) triples or as `weights`")
-            if len(weights) != s.size:
-                raise TopologyError(
-                    f"weights has {len(weights)} entries but edges has {s.size}; give one each"
-                )
-            given = weights
-        w = np.ones(s.size) if given is None else given
-        if n is None:
-            if s.size == 0:
-                raise TopologyError("edges is empty, so n (the number of agents) must be given")
-            n = int(max(s.max(), r.max()))
-        if not _is_index(n) or n < 1:
-            raise TopologyError(f"n must be an integer >= 1 (the number of agents), got {n!r}")
-        out = (s < 1) | (s > n), (r < 1) | (r > n)
-        bad = np.flatnonzero(out[0] | out[1])
-        if bad.size:
-            k = int(bad[0])
-            a = int(s[k]) if out[0][k] else int(r[k])
-            raise TopologyError(
-                f"edge {int(s[k])} -> {int(r[k])} names agent {a}, but the agents are numbered "
-                f"1..{n} (n={n})"
-            )
-        return cls(n, s - 1, r - 1, w)
+        return cls(*edges_from_list(edges, n, weights))
 
     @classmethod
     def from_adjacency(cls, A: Float[ArrayLike, "n n"]) -> Topology:
@@ -293,8 +131,7 @@ class Topology(eqx.Module):
                 f"A[{k}, {k}] = {float(A[k, k])!r} would make agent {k + 1} hear itself; the "
                 "diagonal of A must be zero"
             )
-        r, s = np.nonzero(A)
-        return cls(A.shape[0], s, r, A[r, s])
+        return cls(*adjacency_edges(A))
 
     @classmethod
     def from_networkx(cls, G: nx.DiGraph, weight: str = "weight") -> Topology:
@@ -315,7 +152,7 @@ class Topology(eqx.Module):
         nodes: list[Hashable] = list(G.nodes)
         if not nodes:
             raise TopologyError("G has no nodes; a topology needs n >= 1 agents")
-        if all(_is_index(v) for v in nodes) and set(nodes) == set(range(1, len(nodes) + 1)):
+        if all(is_index(v) for v in nodes) and set(nodes) == set(range(1, len(nodes) + 1)):
             number = {v: int(v) for v in nodes}
         else:
             try:
@@ -331,21 +168,82 @@ class Topology(eqx.Module):
         return cls(len(nodes), [], [], [])
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Topology:
-        """Inverse of [`Topology.to_dict`][]: `{"n": n, "edges": [[j, i, w], ...]}`; `n` may be
-        left out, and an edge may be a `[j, i]` pair with weight 1."""
-        if not isinstance(data, Mapping):
-            raise TopologyError(f"a topology dict must be a mapping, got {type(data).__name__}")
-        unknown = sorted(set(data) - {"n", "edges"})
-        if unknown:
-            raise TopologyError(f"unknown topology keys {unknown}; valid keys are 'n' and 'edges'")
-        if "edges" not in data:
-            raise TopologyError("a topology dict needs the key 'edges' (a list of [j, i, w])")
-        return cls.from_edges(list(data["edges"]), n=data.get("n"))
+    def from_dict(cls, data: Mapping[str, Any], *, seed: int | None = None) -> Topology:
+        """Builds a topology from a `[graph]` table of a scenario file (`docs/scenario.md`);
+        the inverse of [`Topology.to_dict`][].
+
+        **Arguments:**
+
+        - `data`: exactly one of `edges` (`[[j, i], [j, i, w], ...]`, 1-based, weight 1 by
+          default), `adjacency` (`A[i-1][j-1] = a_ij`) or `generator` (`"path"`, `"ring"`,
+          `"star"` with `centre`, `"complete"`, each with `weight`; `"random"` with
+          `mean_in_degree`, `rooted`, `seed`, `weight_range`), and `n` where needed.
+        - `seed`: the random generator's seed when `data` gives none.
+
+        A bad value raises [`mascot.TopologyError`][] whose message starts with its key path
+        in `data`, e.g. `edges[3]: [2, 2] is a self-loop ...`.
+        """
+        return cls(*read_graph_table(data, seed=seed))
+
+    @classmethod
+    def path(cls, n: int) -> Topology:
+        """The path `1 -> 2 -> ... -> n`: agent `k + 1` hears agent `k`. Agent 1 is the root
+        (case C2)."""
+        return cls(*path_edges(n))
+
+    @classmethod
+    def ring(cls, n: int) -> Topology:
+        """The directed ring `1 -> 2 -> ... -> n -> 1`; strongly connected (case C1). Needs
+        `n >= 2`."""
+        return cls(*ring_edges(n))
+
+    @classmethod
+    def star(cls, n: int, centre: int = 1) -> Topology:
+        """Agent `centre` broadcasts to all others and hears nobody, so it is the root
+        (case C2)."""
+        return cls(*star_edges(n, centre))
+
+    @classmethod
+    def complete(cls, n: int) -> Topology:
+        """Every agent hears every other agent (`n (n - 1)` edges; case C1 for `n >= 2`)."""
+        return cls(*complete_edges(n))
+
+    @classmethod
+    def random(
+        cls,
+        n: int,
+        mean_in_degree: float,
+        *,
+        rooted: bool = False,
+        seed: int | np.random.Generator = 0,
+        weight_range: tuple[float, float] = (1.0, 1.0),
+    ) -> Topology:
+        """A random digraph that always contains a directed spanning tree (Theorem 1).
+
+        A random permutation orders the agents; each agent after the first hears a uniformly
+        chosen earlier one (a random recursive tree, depth `O(log n)`). Then distinct random
+        edges `j -> i` (no self-loops) are added until there are exactly
+        `round(mean_in_degree * n)` edges. Time and memory are `O(n * mean_in_degree)`.
+
+        **Arguments:**
+
+        - `n`: the number of agents, `>= 1` (`n = 1` needs `rooted=True`).
+        - `mean_in_degree`: the mean number of neighbours per agent, at least what the tree
+          gives (`1`, or `(n - 1) / n` if rooted) and at most `n - 1` (`(n - 1)^2 / n` if
+          rooted).
+        - `rooted`: whether the first agent of the permutation hears nobody (case C2);
+          otherwise it hears at least one agent (case C1).
+        - `seed`: passed to `numpy.random.default_rng`; equal seeds give equal graphs.
+        - `weight_range`: `(low, high)` with `0 < low <= high`, finite; weights are uniform in
+          it.
+        """
+        return cls(
+            *random_edges(n, mean_in_degree, rooted=rooted, seed=seed, weight_range=weight_range)
+        )
 
     @classmethod
     def paper_s1(cls) -> Topology:
-        """Topology S1 of the paper's simulations (fixed in ALGORITHM.md §6, as the figure is
+        """Topology S1 of the paper's simulations (fixed in docs/algorithm.md §6, as the figure is
         missing): `1->2, 2->1, 2->3, 3->4, 4->5, 1->5`; every agent has a neighbour (case C1)."""
         return cls.from_edges([(1, 2), (2, 1), (2, 3), (3, 4), (4, 5), (1, 5)])
 
@@ -381,7 +279,7 @@ class Topology(eqx.Module):
         return np.diag(self.in_degree) - self.adjacency
 
     def _has_neighbour(self) -> np.ndarray:
-        return np.bincount(self.receivers, minlength=self.n) > 0
+        return has_neighbour(self.n, self.receivers)
 
     @property
     def roots(self) -> tuple[int, ...]:
@@ -404,108 +302,39 @@ class Topology(eqx.Module):
         This counts roots only; [`Topology.check_spanning_tree`][] checks all of Theorem 1."""
         roots = self.roots
         if len(roots) > 1:
-            raise TopologyError(_two_roots_message(roots))
+            raise TopologyError(two_roots_message(roots))
         return "C2" if roots else "C1"
 
     # ----------------------------------------------------------------------------------------
     # Reachability and the spanning-tree condition
 
-    def _out_lists(self) -> tuple[list[int], list[int]]:
-        order = np.argsort(self.senders, kind="stable")
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(self.senders, minlength=self.n))])
-        return indptr.tolist(), self.receivers[order].tolist()
-
-    def _in_lists(self) -> tuple[list[int], list[int]]:
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(self.receivers, minlength=self.n))])
-        return indptr.tolist(), self.senders.tolist()
-
-    def _candidate_root(self) -> int | None:
-        """A 0-based agent reaching all others, or None. O(n + e)."""
-        roots = np.flatnonzero(~self._has_neighbour())
-        if roots.size > 1:
-            return None
-        indptr, indices = self._out_lists()
-        if roots.size == 1:
-            candidate = int(roots[0])
-        else:
-            # The last start of a full traversal reaches all others if any agent does.
-            seen, candidate = bytearray(self.n), 0
-            for v in range(self.n):
-                if not seen[v]:
-                    candidate = v
-                    _traverse(indptr, indices, v, seen)
-        reached = _traverse(indptr, indices, candidate, bytearray(self.n))
-        return candidate if len(reached) == self.n else None
-
     def reachable_from(self, agent: int) -> tuple[int, ...]:
         """The agents that `agent`'s output reaches along edges `j -> i`, directly or through
         others, including `agent` itself; sorted, 1-based."""
-        if not _is_index(agent) or not 1 <= agent <= self.n:
+        if not is_index(agent) or not 1 <= agent <= self.n:
             raise TopologyError(f"agent must be an integer in 1..{self.n}, got {agent!r}")
-        indptr, indices = self._out_lists()
-        found = _traverse(indptr, indices, int(agent) - 1, bytearray(self.n))
+        found = reachable(self.n, self.senders, self.receivers, int(agent) - 1)
         return tuple(sorted(v + 1 for v in found))
 
     @property
     def has_spanning_tree(self) -> bool:
         """Whether the graph contains a directed spanning tree (some agent reaches all)."""
-        return self._candidate_root() is not None
+        return candidate_root(self.n, self.senders, self.receivers) is not None
 
     @property
     def spanning_tree_roots(self) -> tuple[int, ...]:
         """The agents that reach all others (possible roots of a spanning tree), 1-based; empty
         if there is no spanning tree."""
-        candidate = self._candidate_root()
-        if candidate is None:
-            return ()
-        indptr, indices = self._in_lists()
-        return tuple(
-            sorted(v + 1 for v in _traverse(indptr, indices, candidate, bytearray(self.n)))
-        )
+        return spanning_tree_roots(self.n, self.senders, self.receivers)
 
     def check_spanning_tree(self) -> None:
         """Raises [`mascot.TopologyError`][] unless the graph has a directed spanning tree (the
         condition of Theorem 1). The message names what is wrong: the agents without a
         neighbour if there are two or more, otherwise the groups of agents that hear nobody
         outside their group and the agents the best candidate root does not reach."""
-        roots = self.roots
-        if len(roots) > 1:
-            raise TopologyError(_two_roots_message(roots))
-        if self._candidate_root() is not None:
-            return
-        # The source components of the condensation: groups that hear nobody outside.
-        comp = np.asarray(_strong_components(self.n, *self._out_lists()))
-        cs, cr = comp[self.senders], comp[self.receivers]
-        is_source = np.ones(comp.max() + 1, bool)
-        is_source[cr[cs != cr]] = False
-        members: dict[int, list[int]] = {}
-        for v in np.flatnonzero(is_source[comp]).tolist():
-            members.setdefault(int(comp[v]), []).append(v + 1)
-        source_groups = sorted(members.values())
-        indptr, indices = self._out_lists()
-        if roots:
-            best = roots[0]
-            why = "the only agent with no neighbour, so the only possible root"
-            reach = _traverse(indptr, indices, best - 1, bytearray(self.n))
-        else:
-            # The best candidate reaches the most agents; trying 8 groups bounds the cost.
-            why, best, reach = "best candidate root", 0, []
-            for g in source_groups[:8]:
-                found = _traverse(indptr, indices, g[0] - 1, bytearray(self.n))
-                if len(found) > len(reach):
-                    best, reach = g[0], found
-        seen = np.zeros(self.n, bool)
-        seen[reach] = True
-        unreached = (np.flatnonzero(~seen) + 1).tolist()
-        listed = ", ".join("{" + _agents(g) + "}" for g in source_groups[:5])
-        if len(source_groups) > 5:
-            listed += f", ... ({len(source_groups)} groups in all)"
-        raise TopologyError(
-            f"{_THEOREM}: no agent reaches all others. These {len(source_groups)} groups of agents "
-            f"hear nobody outside their own group: {listed}. From agent {best} ({why}) agents "
-            f"{_agents(unreached)} are unreachable. Add edges so that one group is heard, directly "
-            "or through others, by every other group."
-        )
+        problem = spanning_tree_problem(self.n, self.senders, self.receivers)
+        if problem is not None:
+            raise TopologyError(problem)
 
     # ----------------------------------------------------------------------------------------
     # Neighbour information

@@ -1,5 +1,10 @@
-"""Standard and random communication graphs. Each function returns a [`mascot.Topology`][];
-edges `j -> i` mean "agent `i` hears agent `j`", agents are numbered `1..n`."""
+"""The edges of standard and random communication graphs, behind [`mascot.Topology.path`][],
+[`mascot.Topology.ring`][], [`mascot.Topology.star`][], [`mascot.Topology.complete`][] and
+[`mascot.Topology.random`][].
+
+Each function returns `(n, senders, receivers, weights)`, the fields of a `Topology` with
+0-based agent indices; an edge `j -> i` means "agent `i` hears agent `j`".
+"""
 
 from __future__ import annotations
 
@@ -8,20 +13,26 @@ import math
 import numpy as np
 
 from ._errors import TopologyError
-from ._graph import Topology, _is_index
+
+Edges = tuple[int, np.ndarray, np.ndarray, np.ndarray]
+
+
+def is_index(x: object) -> bool:
+    """Whether `x` is an integer (a Python or NumPy int, not a bool)."""
+    return isinstance(x, int | np.integer) and not isinstance(x, bool | np.bool_)
 
 
 def _check_n(n: object, minimum: int = 1) -> int:
-    if not _is_index(n) or n < minimum:  # type: ignore[operator]
+    if not is_index(n) or n < minimum:  # type: ignore[operator]
         raise TopologyError(f"n must be an integer >= {minimum} (the number of agents), got {n!r}")
     return int(n)  # type: ignore[arg-type]
 
 
-def _unit(n: int, senders: np.ndarray, receivers: np.ndarray) -> Topology:
-    return Topology(n, senders, receivers, np.ones(senders.shape[0]))
+def _unit(n: int, senders: np.ndarray, receivers: np.ndarray) -> Edges:
+    return n, senders, receivers, np.ones(senders.shape[0])
 
 
-def path(n: int) -> Topology:
+def path_edges(n: int) -> Edges:
     """The path `1 -> 2 -> ... -> n`: agent `k + 1` hears agent `k`. Agent 1 is the root
     (case C2)."""
     n = _check_n(n)
@@ -29,7 +40,7 @@ def path(n: int) -> Topology:
     return _unit(n, k, k + 1)
 
 
-def ring(n: int) -> Topology:
+def ring_edges(n: int) -> Edges:
     """The directed ring `1 -> 2 -> ... -> n -> 1`; strongly connected (case C1). Needs
     `n >= 2`."""
     n = _check_n(n, 2)
@@ -37,16 +48,16 @@ def ring(n: int) -> Topology:
     return _unit(n, k, (k + 1) % n)
 
 
-def star(n: int, centre: int = 1) -> Topology:
+def star_edges(n: int, centre: int = 1) -> Edges:
     """Agent `centre` broadcasts to all others and hears nobody, so it is the root (case C2)."""
     n = _check_n(n)
-    if not _is_index(centre) or not 1 <= centre <= n:
+    if not is_index(centre) or not 1 <= centre <= n:
         raise TopologyError(f"centre must be an agent in 1..{n}, got {centre!r}")
     others = np.delete(np.arange(n), int(centre) - 1)
     return _unit(n, np.full(n - 1, int(centre) - 1), others)
 
 
-def complete(n: int) -> Topology:
+def complete_edges(n: int) -> Edges:
     """Every agent hears every other agent (`n (n - 1)` edges; case C1 for `n >= 2`)."""
     n = _check_n(n)
     receivers, senders = np.divmod(np.arange(n * n), n)
@@ -54,14 +65,14 @@ def complete(n: int) -> Topology:
     return _unit(n, senders[keep], receivers[keep])
 
 
-def random_spanning_digraph(
+def random_edges(
     n: int,
     mean_in_degree: float,
     *,
     rooted: bool = False,
     seed: int | np.random.Generator = 0,
     weight_range: tuple[float, float] = (1.0, 1.0),
-) -> Topology:
+) -> Edges:
     """A random digraph that always contains a directed spanning tree (Theorem 1).
 
     A random permutation orders the agents; each agent after the first hears a uniformly
@@ -152,4 +163,4 @@ def random_spanning_digraph(
     keys = np.concatenate([np.concatenate(receivers) * n + np.concatenate(senders), extra])
     r, s = np.divmod(keys, n)
     w = np.full(keys.size, low) if low == high else rng.uniform(low, high, size=keys.size)
-    return Topology(n, s, r, w)
+    return n, s, r, w

@@ -1,7 +1,7 @@
 """Built-in agent models: the two examples of the paper's simulation study (Section IV).
 
-Each is a named expression template (:mod:`mascot._scenario._templates`), the very model a
-scenario file writes with ``phi``, ``gains``, ``theta``, ``tau`` and ``parameters``, so an agent
+Each is a named expression template (`mascot._scenario._templates`), the very model a
+scenario file writes with `phi`, `gains`, `theta`, `tau` and `parameters`, so an agent
 built here and one read from a scenario file are the same computation.
 """
 
@@ -29,8 +29,8 @@ def _check_index(name: str, i) -> int:
 
 
 def norrbin_parameters(i: int) -> dict[str, float]:
-    """Example 1's vessel constants: ``W_i = 0.4 - 0.05 i``, ``M_i = 20 + 0.5 i``,
-    ``T_i = (-1)^i + 0.02 i`` and the disturbance amplitude ``0.2 i`` of ``rho_i = 0.2 i cos t``."""
+    """Example 1's vessel constants: `W_i = 0.4 - 0.05 i`, `M_i = 20 + 0.5 i`,
+    `T_i = (-1)^i + 0.02 i` and the disturbance amplitude `0.2 i` of `rho_i = 0.2 i cos t`."""
     i = _check_index("norrbin_parameters", i)
     return {"W": 0.4 - 0.05 * i, "M": 20 + 0.5 * i, "T": (-1) ** i + 0.02 * i, "rho": 0.2 * i}
 
@@ -43,14 +43,14 @@ def norrbin_vessel(
     T: float | None = None,
     rho: float | None = None,
 ) -> Agent:
-    """The Norrbin course model of Example 1, ``T theta'' + theta' + W theta'^3 = M psi + rho(t)``
-    with ``x_1 = theta``, ``x_2 = theta'``, ``u = psi``:
+    """The Norrbin course model of Example 1, `T theta'' + theta' + W theta'^3 = M psi + rho(t)`
+    with `x_1 = theta`, `x_2 = theta'`, `u = psi`:
 
         g = [1, M/T],  phi_1 = 0,  phi_2 = [x_2, x_2^3],  theta = [-1/T, -W/T],
         tau = [0, rho cos(t) / T].
 
-    Give the paper's vessel index ``i`` (its constants follow from :func:`norrbin_parameters`) or
-    the constants ``W, M, T, rho`` explicitly (explicit values override those of ``i``).
+    Give the paper's vessel index `i` (its constants follow from [`mascot.norrbin_parameters`][]) or
+    the constants `W, M, T, rho` explicitly (explicit values override those of `i`).
     """
     values = norrbin_parameters(i) if i is not None else {}
     for name, v in (("W", W), ("M", M), ("T", T), ("rho", rho)):
@@ -74,23 +74,17 @@ def norrbin_vessel(
 
 
 def example2_agent(i: int) -> Agent:
-    """Example 2's agent ``i``: ``phi_1 = cos x_1``, ``phi_2 = x_1 sin x_2``,
-    ``g = [1.1 - 0.1 i, (-1)^i (0.5 + 0.1 i)]``, ``theta = 1 - 0.1 i``,
-    ``tau = [(0.6 - 0.1 i) sin t, 0.1 i cos t]``."""
+    """Example 2's agent `i`: `phi_1 = cos x_1`, `phi_2 = x_1 sin x_2`,
+    `g = [1.1 - 0.1 i, (-1)^i (0.5 + 0.1 i)]`, `theta = 1 - 0.1 i`,
+    `tau = [(0.6 - 0.1 i) sin t, 0.1 i cos t]`."""
     i = _check_index("example2_agent", i)
     return _from_template("example2", i)
 
 
-AGENT_KINDS = {"norrbin_vessel": norrbin_vessel, "example2": example2_agent}
-
-
 def third_order_agent(i: int) -> Agent:
     """A third-order agent in the spirit of Example 2 (not from the paper), for benchmarks and
-    tests of ``m = 3``: ``phi = [cos x_1, x_1 sin x_2, x_2 cos x_3]``, ``theta = 1 - 0.1 i``,
-    ``g = [1.1 - 0.1 i, 1 + 0.05 i, (-1)^i (0.5 + 0.1 i)]``,
-    ``tau = [0.2 sin t, 0.1 cos t, 0.05 i sin t]``."""
+    tests of `m = 3`: `phi = [cos x_1, x_1 sin x_2, x_2 cos x_3]`, `theta = 1 - 0.1 i`,
+    `g = [1.1 - 0.1 i, 1 + 0.05 i, (-1)^i (0.5 + 0.1 i)]`,
+    `tau = [0.2 sin t, 0.1 cos t, 0.05 i sin t]`."""
     i = _check_index("third_order_agent", i)
     return _from_template("third_order", i)
-
-
-AGENT_KINDS["third_order"] = third_order_agent

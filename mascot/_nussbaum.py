@@ -1,8 +1,8 @@
 """Nussbaum gain functions (the paper, Section II-B).
 
-A Nussbaum function ``N`` satisfies ``limsup_{k->inf} (1/k) int_0^k N(s) ds = +inf`` and
-``liminf_{k->inf} (1/k) int_0^k N(s) ds = -inf``. The controller multiplies each step's bracket
-term by ``N(k_l)`` (eqs. (3) and (7)) so that the sign of the unknown gain ``g_{i,l}`` is found
+A Nussbaum function `N` satisfies `limsup_{k->inf} (1/k) int_0^k N(s) ds = +inf` and
+`liminf_{k->inf} (1/k) int_0^k N(s) ds = -inf`. The controller multiplies each step's bracket
+term by `N(k_l)` (eqs. (5) and (10)) so that the sign of the unknown gain `g_{i,l}` is found
 on line.
 """
 
@@ -16,11 +16,11 @@ from jaxtyping import Array, ArrayLike, Float
 
 
 class AbstractNussbaum(eqx.Module):
-    """A Nussbaum gain function ``N(k)``. Subclasses implement ``__call__``."""
+    """A Nussbaum gain function `N(k)`. Subclasses implement `__call__`."""
 
     @abc.abstractmethod
     def __call__(self, k: Float[ArrayLike, " ..."]) -> Float[Array, " ..."]:
-        """Evaluate ``N(k)`` elementwise."""
+        """Evaluate `N(k)` elementwise."""
 
     def to_dict(self) -> dict:
         return {"kind": _KINDS_BY_CLASS[type(self)], **_fields(self)}
@@ -31,7 +31,7 @@ def _fields(module: eqx.Module) -> dict:
 
 
 class SquaredCosine(AbstractNussbaum):
-    """``N(k) = k^2 cos(k)``: the paper's choice (Section II-B)."""
+    """`N(k) = k^2 cos(k)`: the paper's choice (Section II-B)."""
 
     def __call__(self, k):
         k = jnp.asarray(k)
@@ -39,7 +39,7 @@ class SquaredCosine(AbstractNussbaum):
 
 
 class SquaredSine(AbstractNussbaum):
-    """``N(k) = k^2 sin(k)``."""
+    """`N(k) = k^2 sin(k)`."""
 
     def __call__(self, k):
         k = jnp.asarray(k)
@@ -47,10 +47,10 @@ class SquaredSine(AbstractNussbaum):
 
 
 class ExponentialCosine(AbstractNussbaum):
-    """``N(k) = exp(k^2 / scale) cos(pi k / 2)``: Nussbaum's original construction (1983).
+    """`N(k) = exp(k^2 / scale) cos(pi k / 2)`: Nussbaum's original construction (1983).
 
-    It grows much faster than ``k^2 cos k``; ``scale`` slows the growth (``scale = 1`` is the
-    classical function). Large ``k`` overflows float64 near ``|k| > 26 sqrt(scale)``.
+    It grows much faster than `k^2 cos k`; `scale` slows the growth (`scale = 1` is the
+    classical function). Large `k` overflows float64 near `|k| > 26 sqrt(scale)`.
     """
 
     scale: float = 1.0

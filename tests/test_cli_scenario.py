@@ -214,6 +214,6 @@ def test_a_run_that_fails_at_t0_still_writes_what_it_knows(tmp_path, capsys):
     assert code == 3, err
     assert "non-finite" in err and "Traceback" not in err
     ds, metrics = mascot.read_results(out)
-    assert metrics["complete"] is False and metrics["spread_final"] is None
+    assert metrics["complete"] is False and metrics["final_spread"] is None
     assert ds.sizes["time"] == 0 and ds.attrs["complete"] == 0
     assert (out / "scenario.toml").read_text(encoding="utf-8") == ds.attrs["scenario"]

@@ -65,13 +65,25 @@ def test_agent_gains_must_be_nonzero():
 def test_known_gain_step_must_carry_no_regressor():
     topo = mascot.Topology.paper_s1()
     design = mascot.BacksteppingDesign(5.0, 0.5, 1.0, known_gains=[1.0])
-    with pytest.raises(mascot.DesignError, match="agent 1 has a nonzero regressor phi_1"):
-        mascot.Network(
-            topo,
-            [mascot.example2_agent(i) for i in range(1, 6)],
-            design,
-            mascot.ReferenceGenerator([1.0, 2.0]),
+    ref = mascot.ReferenceGenerator([1.0, 2.0])
+
+    def agent(i, phi1="0", tau1="0"):
+        return mascot.expression_agent(
+            i,
+            phi=[phi1, "x1*sin(x2)"],
+            gains=[1, "(-1)**i*(0.5 + 0.1*i)"],
+            theta=["1"],
+            tau=[tau1, "0.1*cos(t)"],
         )
+
+    with pytest.raises(mascot.DesignError, match="agent 1 has a nonzero regressor phi_1"):
+        mascot.Network(topo, [agent(i, phi1="cos(x1)") for i in range(1, 6)], design, ref)
+    agents = [agent(i, tau1="0.1*sin(t)" if i == 4 else "0") for i in range(1, 6)]
+    with pytest.raises(mascot.DesignError, match="agent 4 has a nonzero disturbance tau_1"):
+        mascot.Network(topo, agents, design, ref)
+    with pytest.raises(mascot.DesignError, match="but agent 2 has g_1 = 0.9; a known gain"):
+        mascot.Network(topo, [mascot.example2_agent(i) for i in range(1, 6)], design, ref)
+    mascot.Network(topo, [agent(i) for i in range(1, 6)], design, ref)
 
 
 def test_network_checks_orders_sizes_and_spanning_tree():

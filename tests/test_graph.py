@@ -12,13 +12,6 @@ import pytest  # noqa: E402
 
 from mascot._errors import MascotError, TopologyError  # noqa: E402
 from mascot._graph import Topology  # noqa: E402
-from mascot._graph_generators import (  # noqa: E402
-    complete,
-    path,
-    random_spanning_digraph,
-    ring,
-    star,
-)
 
 
 def _random_nx(rng: np.random.Generator) -> nx.DiGraph:
@@ -132,7 +125,7 @@ def test_neighbour_sum_dtypes_and_shape_errors():
     assert t.neighbour_sum(jnp.ones(5, jnp.float32)).dtype == jnp.float32
     assert t.neighbour_sum(np.ones(5, np.int32)).dtype == jnp.float64
     np.testing.assert_array_equal(t.neighbour_sum(np.ones(5)), [0, 1, 1, 1, 2])
-    np.testing.assert_array_equal(path(1).neighbour_sum(np.ones((1, 2))), [[0, 0]])
+    np.testing.assert_array_equal(Topology.path(1).neighbour_sum(np.ones((1, 2))), [[0, 0]])
     for bad in [np.ones(4), np.ones((6, 2)), 1.0]:
         with pytest.raises(MascotError, match="leading axis"):
             t.neighbour_sum(bad)
@@ -155,7 +148,7 @@ def test_paper_topologies():
     s2.check_spanning_tree()
     assert repr(s2) == "Topology(n=5, edges=[1->2, 2->3, 3->4, 1->5, 4->5])"
     assert "(0.5)" in repr(Topology.from_edges([(1, 2, 0.5)]))
-    assert repr(complete(5)) == "Topology(n=5, 20 edges, 0 root(s))"
+    assert repr(Topology.complete(5)) == "Topology(n=5, 20 edges, 0 root(s))"
 
 
 def test_immutable():
@@ -224,8 +217,8 @@ def test_from_networkx_labels_and_errors():
     G = nx.DiGraph([("b", "a"), ("b", "c")])
     t = Topology.from_networkx(G)  # sorted: a=1, b=2, c=3
     assert t.edges() == [(2, 1, 1.0), (2, 3, 1.0)]
-    assert Topology.from_networkx(nx.DiGraph([(0, 1), (1, 2)])) == path(3)
-    assert Topology.from_networkx(nx.DiGraph([(1, 2)]), weight="w") == path(2)
+    assert Topology.from_networkx(nx.DiGraph([(0, 1), (1, 2)])) == Topology.path(3)
+    assert Topology.from_networkx(nx.DiGraph([(1, 2)]), weight="w") == Topology.path(2)
     G = nx.DiGraph()
     G.add_nodes_from([1, 2])
     assert Topology.from_networkx(G).num_edges == 0
@@ -242,11 +235,27 @@ def test_from_networkx_labels_and_errors():
 
 
 def test_from_dict_errors():
-    with pytest.raises(TopologyError, match=r"unknown topology keys \['edge'\]"):
+    with pytest.raises(TopologyError, match="give exactly one of edges, adjacency or generator"):
         Topology.from_dict({"n": 2, "edge": [[1, 2]]})
-    with pytest.raises(TopologyError, match="needs the key 'edges'"):
+    with pytest.raises(TopologyError, match="give exactly one of edges, adjacency or generator"):
         Topology.from_dict({"n": 2})
-    assert Topology.from_dict({"edges": [[1, 2], [2, 3, 1.0]]}) == path(3)
+    with pytest.raises(TopologyError, match="^weight: unknown key; allowed here: n, edges") as e:
+        Topology.from_dict({"n": 2, "edges": [[1, 2]], "weight": 2.0})
+    assert e.value.key_path == "weight"
+    with pytest.raises(TopologyError, match=r"^edges\[1\]: \[2, 2\] is a self-loop"):
+        Topology.from_dict({"edges": [[1, 2], [2, 2]]})
+    with pytest.raises(TopologyError, match=r"^adjacency\[0\]\[1\]: is -1"):
+        Topology.from_dict({"adjacency": [[0, -1], [1, 0]]})
+    with pytest.raises(TopologyError, match="^seed: missing"):
+        Topology.from_dict({"generator": "random", "n": 5})
+    assert Topology.from_dict({"generator": "ring", "n": 4}) == Topology.ring(4)
+    assert Topology.from_dict({"generator": "star", "n": 4, "centre": 2}) == Topology.star(4, 2)
+    rnd = {"generator": "random", "n": 30, "mean_in_degree": 2.0}
+    assert Topology.from_dict(rnd, seed=3) == Topology.random(30, 2.0, seed=3)
+    t = Topology.random(12, 3.0, seed=1, weight_range=(0.5, 2.0))
+    assert Topology.from_dict(t.to_dict()) == t
+    assert Topology.from_dict({"adjacency": t.adjacency.tolist()}) == t
+    assert Topology.from_dict({"edges": [[1, 2], [2, 3, 1.0]]}) == Topology.path(3)
 
 
 def test_spanning_tree_messages():
@@ -290,23 +299,23 @@ def test_reachable_from_errors():
 
 
 def test_deterministic_generators():
-    assert path(4).edges() == [(1, 2, 1.0), (2, 3, 1.0), (3, 4, 1.0)]
-    assert path(4).case == "C2" and path(4).spanning_tree_roots == (1,)
-    assert ring(4).case == "C1" and ring(4).spanning_tree_roots == (1, 2, 3, 4)
-    assert ring(2) == Topology.from_edges([(1, 2), (2, 1)])
-    s = star(5, centre=3)
+    assert Topology.path(4).edges() == [(1, 2, 1.0), (2, 3, 1.0), (3, 4, 1.0)]
+    assert Topology.path(4).case == "C2" and Topology.path(4).spanning_tree_roots == (1,)
+    assert Topology.ring(4).case == "C1" and Topology.ring(4).spanning_tree_roots == (1, 2, 3, 4)
+    assert Topology.ring(2) == Topology.from_edges([(1, 2), (2, 1)])
+    s = Topology.star(5, centre=3)
     assert s.roots == (3,) and s.spanning_tree_roots == (3,)
     assert sorted(s.edges()) == [(3, i, 1.0) for i in (1, 2, 4, 5)]
-    assert star(1).num_edges == 0 and star(1).case == "C2"
-    c = complete(4)
+    assert Topology.star(1).num_edges == 0 and Topology.star(1).case == "C2"
+    c = Topology.complete(4)
     np.testing.assert_array_equal(c.adjacency, 1.0 - np.eye(4))
     assert c.spanning_tree_roots == (1, 2, 3, 4)
     with pytest.raises(TopologyError, match="n must be an integer >= 2"):
-        ring(1)
+        Topology.ring(1)
     with pytest.raises(TopologyError, match=r"centre must be an agent in 1\.\.5"):
-        star(5, centre=6)
+        Topology.star(5, centre=6)
     with pytest.raises(TopologyError, match="n must be an integer >= 1"):
-        path(0)
+        Topology.path(0)
 
 
 @pytest.mark.parametrize("rooted", [False, True])
@@ -317,7 +326,7 @@ def test_random_spanning_digraph(rooted):
         low = (n - 1) / n if rooted else 1.0
         high = (n - 1) ** 2 / n if rooted else n - 1.0
         mean = float(rng.uniform(low, high)) if seed % 2 else float(rng.uniform(low, min(high, 3)))
-        t = random_spanning_digraph(n, mean, rooted=rooted, seed=seed, weight_range=(0.5, 2.0))
+        t = Topology.random(n, mean, rooted=rooted, seed=seed, weight_range=(0.5, 2.0))
         assert t.num_edges == round(mean * n)
         assert t.case == ("C2" if rooted else "C1")
         G = t.to_networkx()
@@ -326,18 +335,18 @@ def test_random_spanning_digraph(rooted):
         if rooted:
             assert len(nx.descendants(G, t.roots[0])) == n - 1
     # The extremes: a bare tree and the complete graph.
-    assert random_spanning_digraph(2, 0.5, rooted=True) == path(2)
-    assert random_spanning_digraph(1, 0, rooted=True) == path(1)
-    assert random_spanning_digraph(6, 5, seed=3) == complete(6)
-    assert random_spanning_digraph(6, 25 / 6, rooted=True).num_edges == 25
+    assert Topology.random(2, 0.5, rooted=True) == Topology.path(2)
+    assert Topology.random(1, 0, rooted=True) == Topology.path(1)
+    assert Topology.random(6, 5, seed=3) == Topology.complete(6)
+    assert Topology.random(6, 25 / 6, rooted=True).num_edges == 25
 
 
 def test_random_spanning_digraph_seed_and_scale():
-    a = random_spanning_digraph(500, 4.0, seed=7)
-    assert a == random_spanning_digraph(500, 4.0, seed=7)
-    assert a != random_spanning_digraph(500, 4.0, seed=8)
+    a = Topology.random(500, 4.0, seed=7)
+    assert a == Topology.random(500, 4.0, seed=7)
+    assert a != Topology.random(500, 4.0, seed=8)
     assert np.all(a.weights == 1.0)
-    big = random_spanning_digraph(20_000, 5.0, rooted=True, seed=1)
+    big = Topology.random(20_000, 5.0, rooted=True, seed=1)
     assert big.num_edges == 100_000 and big.case == "C2"
     assert big.has_spanning_tree and big.spanning_tree_roots == big.roots
     np.testing.assert_allclose(big.in_degree.mean(), 5.0)
@@ -364,4 +373,4 @@ def test_random_spanning_digraph_seed_and_scale():
 )
 def test_random_spanning_digraph_errors(args, kwargs, match):
     with pytest.raises(TopologyError, match=match):
-        random_spanning_digraph(*args, **kwargs)
+        Topology.random(*args, **kwargs)

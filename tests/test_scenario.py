@@ -14,8 +14,8 @@ from helpers import SCENARIOS, scenario_document
 import mascot
 from mascot._network import ClosedLoop
 from mascot._scenario._check import check_document
-from mascot._scenario._models import ExpressionRegressor
-from mascot._scenario._spec import register_agent_kind, resolve_scenario, scenario_from_dict
+from mascot._scenario._expression_models import ExpressionRegressor
+from mascot._scenario._load import resolve_scenario, scenario_from_dict
 from mascot._scenario._templates import EXAMPLES, example_names, example_text
 
 PAPER = ("example1_s1", "example1_s2", "example2")
@@ -235,7 +235,7 @@ def test_expression_epsilon():
     assert mascot.ExpressionEpsilon("1/(1 + t)").integral() == float("inf")
     doc["design"]["epsilon"] = {"kind": "expression", "expression": "0.5"}
     report = check_document(doc, source="s")
-    assert report.exit_code == 1 and "epsilon (after eq. (3))" in report.text
+    assert report.exit_code == 1 and "epsilon (after eq. (5))" in report.text
 
 
 def test_known_gain_steps_are_checked():
@@ -248,17 +248,41 @@ def test_known_gain_steps_are_checked():
 
 
 def test_register_agent_kind():
-    def builder(ctx, entry, path):
-        if entry.get("bad"):
-            ctx.fail(f"{path}.bad", "is not allowed")
-        return mascot.example2_agent(entry["index"])
+    seen = []
 
-    register_agent_kind("python_example2", builder)
-    doc = small(agents={"kind": "python_example2"})
+    def builder(table, index):
+        seen.append((dict(table), index))
+        if table.get("bad"):
+            raise mascot.ScenarioError("bad: is not allowed")
+        return mascot.example2_agent(index)
+
+    mascot.register_agent_kind("python_example2", builder)
+    doc = small(agents={"kind": "python_example2", "override": [{"index": 2, "note": 1}]})
     agents = scenario_from_dict(doc, source="s").network.agents
     np.testing.assert_array_equal(agents[1].gains, mascot.example2_agent(2).gains)
+    assert seen == [({}, 1), ({}, 3), ({"note": 1}, 2)]
     doc["agents"]["bad"] = True
-    assert "s.toml: agents.bad: is not allowed" in error_of(doc)
+    assert "s.toml: agents: bad: is not allowed" in error_of(doc)
+    doc = small(agents=[{"kind": "python_example2", "bad": 1}] + [{"kind": "example2"}] * 2)
+    assert "s.toml: agents[0]: bad: is not allowed" in error_of(doc)
+    with pytest.raises(mascot.ScenarioError, match="kind must be a name"):
+        mascot.register_agent_kind("example2", builder)
+
+
+def test_register_agent_template():
+    mascot.register_agent_template(
+        "damped_test",
+        {
+            "phi": [["sin(x1)"], ["x2"]],
+            "gains": [1, "g"],
+            "theta": [-0.5],
+            "parameters": {"g": "1 + 0.1*i"},
+        },
+    )
+    sc = scenario_from_dict(small(agents={"kind": "damped_test"}), source="s")
+    np.testing.assert_allclose(np.asarray(sc.network.agents[2].gains), [1.0, 1.3])
+    doc = small(agents={"kind": "damped_test", "parameters": {"g": "0*i"}})
+    assert "g_2 = 'g' is 0 for agent 1" in error_of(doc)
 
 
 # -- graph ------------------------------------------------------------------------------------

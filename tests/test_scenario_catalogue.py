@@ -12,7 +12,7 @@ import pytest
 from helpers import BAD_SCENARIOS, ROOT, run_cli
 
 import mascot
-from mascot._scenario._spec import load_scenario
+from mascot._scenario._load import load_scenario
 
 # file stem -> (key path, a fragment of the message)
 CASES = {
@@ -88,7 +88,7 @@ ASSUMPTION_CASES = {
     "zero_gain": "Assumption 1",
     "zero_gain_expression": "Assumption 1",
     "unbounded_disturbance": "Assumption 1",
-    "epsilon_not_positive": "epsilon (after eq. (3))",
+    "epsilon_not_positive": "epsilon (after eq. (5))",
 }
 # A representative handful also goes through a separate `mascot` process.
 SUBPROCESS_CASES = ("broken_toml", "dunder_import", "no_spanning_tree")

@@ -8,7 +8,7 @@ import xarray as xr
 from helpers import SCENARIOS, run_cli, scenario_document
 
 import mascot
-from mascot._scenario._spec import scenario_from_dict
+from mascot._scenario._load import scenario_from_dict
 
 
 def states_of(result) -> np.ndarray:

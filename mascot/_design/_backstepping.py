@@ -1,30 +1,31 @@
-"""Controller synthesis of the paper, eqs. (3)-(9), for any order ``m`` by automatic
+"""Controller synthesis of the paper, eqs. (3)-(11), for any order `m` by automatic
 differentiation.
 
-Step 1 (eq. (3)-(4)): ``z_1 = x_1 - xi_1``, ``alpha_1 = N(k_1) v_1`` with
-``v_1 = c_1 z_1 + theta_hat_1^T phi_1 + Delta_1 - xi'_1``, ``Delta_1 = zeta_1 tanh(z_1/eps)``.
+Step 1 (eqs. (3)-(6)): `z_1 = x_1 - xi_1`, `alpha_1 = N(k_1) v_1` with
+`v_1 = c_1 z_1 + theta_hat_1^T phi_1 + Delta_1 - xi'_1`, `Delta_1 = zeta_1 tanh(z_1/eps)`.
 
-Step ``l >= 2`` (eqs. (6)-(9)): ``z_l = x_l - alpha_{l-1}``,
-``alpha_l = N(k_l) (c_l z_l + theta_hat_l^T phibar_l + Delta_l - varpi_{l-1})`` where
-``varpi_{l-1}`` is the part of ``d alpha_{l-1}/dt`` that the agent can compute (derivatives along
-``k', theta_hat', zeta', xi'`` and explicit ``t``), ``phibar_l`` collects the unknown part, and
-``Delta_l = zeta_l eta_l tanh(eta_l z_l / eps)``.
+Step `l >= 2` (eqs. (9)-(11)): `z_l = x_l - alpha_{l-1}`,
+`alpha_l = N(k_l) (c_l z_l + theta_hat_l^T phibar_l + Delta_l - varpi_{l-1})` where
+`varpi_{l-1}` is the part of `d alpha_{l-1}/dt` that the agent can compute (derivatives along
+`k', theta_hat', zeta', xi'` and explicit `t`), `phibar_l` collects the unknown part, and
+`Delta_l = zeta_l eta_l tanh(eta_l z_l / eps)`.
 
-Every partial derivative of ``alpha_{l-1}`` comes from one ``jax.linearize`` of the level below,
-evaluated along the drift direction (for ``varpi``) and along ``x_q`` (for ``phibar`` and
-``eta``); nesting these gives the derivatives of any order that deep backstepping needs.
+Every partial derivative of `alpha_{l-1}` comes from one `jax.linearize` of the level below,
+evaluated along the drift direction (for `varpi`) and along `x_q` (for `phibar` and
+`eta`); nesting these gives the derivatives of any order that deep backstepping needs.
 
-Known-gain leading steps (``known_gains``, ALGORITHM.md section 5, Example 1): a step whose gain
-``g_l`` is known and that carries no uncertainty (``phi_l = 0``, ``tau_l = 0``) uses
-``alpha_l = -(c_l z_l + Delta_l - varpi_{l-1}) / g_l`` with ``Delta_l = zeta_l tanh(z_l/eps)``;
-it has no ``k_l`` and no ``theta_hat_l``, and its known dynamics ``x'_l = g_l x_{l+1}`` enter the
-next step's ``varpi`` instead of its ``phibar``.
+Known-gain leading steps (`known_gains`, docs/algorithm.md section 5, Example 1): a step whose gain
+`g_l` is known and that carries no uncertainty (`phi_l = 0`, `tau_l = 0`) uses
+`alpha_l = -(c_l z_l + Delta_l - varpi_{l-1}) / g_l` with `Delta_l = zeta_l tanh(z_l/eps)`;
+it has no `k_l` and no `theta_hat_l`, and its known dynamics `x'_l = g_l x_{l+1}` enter the
+next step's `varpi` instead of its `phibar`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -33,9 +34,10 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._agent import AbstractRegressor
-from .._epsilon import AbstractEpsilon, ExponentialDecay
-from .._errors import DesignError
-from .._nussbaum import AbstractNussbaum, SquaredCosine
+from .._epsilon import EPSILON_KINDS, AbstractEpsilon, ExponentialDecay
+from .._errors import DesignError, MascotError
+from .._keypath import Fail, check_keys, check_number, fail_with, join, show
+from .._nussbaum import NUSSBAUM_KINDS, AbstractNussbaum, SquaredCosine
 from .._reference import xi_dot
 from ._layout import StateLayout
 
@@ -60,20 +62,48 @@ def _numeric(value) -> bool:
     return True
 
 
+_KEYS = ("c", "mu", "rho", "known_gains", "nussbaum", "epsilon")
+
+
+def _strategy(value: Any, path: str, kinds: Mapping[str, type], base: type, fail: Fail) -> Any:
+    """A Nussbaum function or epsilon schedule: None (the default, the first of `kinds`), an
+    instance of `base`, a kind name or a table `{kind = ..., <parameter> = ...}`."""
+    if value is None:
+        return next(iter(kinds.values()))()
+    if isinstance(value, base):
+        return value
+    if isinstance(value, str):
+        value = {"kind": value}
+    if not isinstance(value, dict) or "kind" not in value:
+        fail(path, f"must be a kind name or a table with kind = one of {', '.join(kinds)}")
+    kind = value["kind"]
+    if kind not in kinds:
+        fail(join(path, "kind"), f"unknown kind {show(kind)}; one of {', '.join(kinds)}")
+    params = {k: v for k, v in value.items() if k != "kind"}
+    cls = kinds[kind]
+    check_keys(params, ("kind", *cls.__dataclass_fields__), path, fail)
+    for k, v in params.items():
+        check_number(v, join(path, k), fail, positive=True)
+    try:
+        return cls(**params)
+    except MascotError as err:
+        fail(path, str(err))
+
+
 # Up to this order the derivatives of alpha_{l-1} along the few directions of step l are taken
-# one direction at a time: XLA then fuses them with the rest of the vector field (m = 3 steps
-# run 1.8x faster than with one batched evaluation). The program grows like m! that way, so
-# higher orders batch the directions (``jax.vmap``) and keep the compile time down.
+# one direction at a time, so that XLA fuses them with the rest of the vector field. The
+# program grows like m! that way, so higher orders batch the directions (`jax.vmap`), which
+# bounds the compile time.
 UNROLL_MAX_ORDER = 3
 
 
 class BacksteppingDesign(eqx.Module):
-    """The design constants of eqs. (3)-(9), shared by all agents.
+    """The design constants of eqs. (3)-(11), shared by all agents.
 
-    ``c``, ``mu``, ``rho`` (the paper's ``c_{i,l}``, ``mu_{i,l}``, ``varrho_{i,l}``) are positive,
-    one value for all steps or one per step. ``nussbaum`` is ``N`` (default ``k^2 cos k``);
-    ``epsilon`` the smoothing schedule (default ``exp(-0.05 t)``); ``known_gains`` the gains of
-    leading steps that are known and carry no uncertainty (Example 1 uses ``(1.0,)``).
+    `c`, `mu`, `rho` (the paper's `c_{i,l}`, `mu_{i,l}`, `varrho_{i,l}`) are positive,
+    one value for all steps or one per step. `nussbaum` is `N` (default `k^2 cos k`);
+    `epsilon` the smoothing schedule (default `exp(-0.05 t)`); `known_gains` the gains of
+    leading steps that are known and carry no uncertainty (Example 1 uses `(1.0,)`).
     """
 
     c: tuple[float, ...] = eqx.field(static=True)
@@ -113,7 +143,7 @@ class BacksteppingDesign(eqx.Module):
         self.known_gains = tuple(float(g) for g in gains)
 
     def per_step(self, m: int) -> dict[str, np.ndarray]:
-        """``c``, ``mu``, ``rho`` broadcast to ``m`` steps (DesignError on a length mismatch)."""
+        """`c`, `mu`, `rho` broadcast to `m` steps (DesignError on a length mismatch)."""
         out = {}
         for name in ("c", "mu", "rho"):
             vals = getattr(self, name)
@@ -130,7 +160,61 @@ class BacksteppingDesign(eqx.Module):
     def layout(self, m: int, p: int) -> StateLayout:
         return StateLayout(m=m, p=p, known=len(self.known_gains))
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, m: int | None = None) -> BacksteppingDesign:
+        """Builds a design from a table such as [`BacksteppingDesign.to_dict`][] writes.
+
+        **Arguments:**
+
+        - `data`: `c`, `mu`, `rho` (lists of positive numbers, one for all steps or one per
+          step; default 1), `known_gains` (nonzero numbers), `nussbaum` and `epsilon` (a kind
+          name, a table `{kind = ..., <parameter> = ...}`, or the object itself).
+        - `m`: the agents' order, if known: then the lengths are checked against it.
+
+        A bad value raises [`mascot.DesignError`][] whose message starts with its key path in
+        `data`, e.g. `c[0]: must be > 0, got 0.0`.
+        """
+        fail = fail_with(DesignError)
+        check_keys(data, _KEYS, "", fail)
+        vals = {}
+        for key in ("c", "mu", "rho"):
+            value = data.get(key, [1.0])
+            value = list(value) if isinstance(value, list | tuple) else [value]
+            for q, v in enumerate(value):
+                check_number(v, f"{key}[{q}]", fail, positive=True)
+            vals[key] = [float(v) for v in value]
+        for key, v in vals.items():
+            if m is not None and len(v) not in (1, m):
+                fail(key, f"has {len(v)} entries; give 1 (all steps) or m = {m}")
+        known = list(data.get("known_gains", []))
+        for k, g in enumerate(known):
+            if check_number(g, f"known_gains[{k}]", fail) == 0:
+                fail(f"known_gains[{k}]", "must be nonzero (a gain of 0 cannot be known)")
+        if m is not None and len(known) >= m:
+            fail(
+                "known_gains",
+                f"has {len(known)} entries; at most m - 1 = {m - 1} leading steps can have a "
+                "known gain (the last step always adapts with a Nussbaum gain)",
+            )
+        epsilon = _strategy(data.get("epsilon"), "epsilon", EPSILON_KINDS, AbstractEpsilon, fail)
+        nussbaum = _strategy(
+            data.get("nussbaum"), "nussbaum", NUSSBAUM_KINDS, AbstractNussbaum, fail
+        )
+        try:
+            return cls(
+                vals["c"],
+                vals["mu"],
+                vals["rho"],
+                known_gains=known,
+                nussbaum=nussbaum,
+                epsilon=epsilon,
+            )
+        except DesignError as err:
+            fail("", str(err))
+
     def to_dict(self) -> dict:
+        """The constants as plain data (lists, numbers, kind tables); the inverse of
+        [`BacksteppingDesign.from_dict`][]."""
         return {
             "c": list(self.c),
             "mu": list(self.mu),
@@ -153,8 +237,8 @@ class AgentConstants(eqx.Module):
 
 
 class ControlSignals(eqx.Module):
-    """What one agent's controller computes at one instant (all 1-based step ``l`` at index
-    ``l-1``). ``u = alpha[m-1]``."""
+    """What one agent's controller computes at one instant (all 1-based step `l` at index
+    `l-1`). `u = alpha[m-1]`."""
 
     u: Float[Array, ""]
     z: Float[Array, " m"]
@@ -174,7 +258,7 @@ class _Context(eqx.Module):
 
 
 def _level(ctx: _Context, w, t, l: int):
-    """``alpha_l`` and every step's laws up to ``l`` (a dict of lists), at state ``w``."""
+    """`alpha_l` and every step's laws up to `l` (a dict of lists), at state `w`."""
     lay, d, cst = ctx.layout, ctx.design, ctx.const
     x, xi, k, zeta = w[lay.x], w[lay.xi], w[lay.k], w[lay.zeta]
     inv_eps = d.epsilon.reciprocal(t)
@@ -227,9 +311,9 @@ def _level(ctx: _Context, w, t, l: int):
 
 
 def _drift(ctx: _Context, w, xid, info, upto: int):
-    """The direction in state space along which ``alpha_upto`` changes in a way the agent can
-    compute: ``xi'``, the adaptive laws of steps ``<= upto`` and the known dynamics
-    ``x'_q = g_q x_{q+1}`` of known-gain steps."""
+    """The direction in state space along which `alpha_upto` changes in a way the agent can
+    compute: `xi'`, the adaptive laws of steps `<= upto` and the known dynamics
+    `x'_q = g_q x_{q+1}` of known-gain steps."""
     lay = ctx.layout
     zero = jnp.zeros((), w.dtype)
     # assembled in layout order (x, xi, k, zeta, theta_hat) as one concatenation
@@ -260,9 +344,9 @@ def control(
     t: Float[Array, ""],
     s: Float[Array, ""],
 ) -> ControlSignals:
-    """One agent's controller (eqs. (2)-(9)): a function of its own closed-loop state ``w``
-    (plant state ``x`` and controller states ``xi, k, zeta, theta_hat``), the time ``t`` and the
-    single number it hears, ``s = sum_j a_ij y_j``. Nothing else about the neighbours enters."""
+    """One agent's controller (eqs. (2)-(11)): a function of its own closed-loop state `w`
+    (plant state `x` and controller states `xi, k, zeta, theta_hat`), the time `t` and the
+    single number it hears, `s = sum_j a_ij y_j`. Nothing else about the neighbours enters."""
     ctx = _Context(design, layout, regressor, const, s)
     u, info = _level(ctx, w, t, layout.m)
     xi = w[layout.xi]

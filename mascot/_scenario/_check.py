@@ -1,9 +1,9 @@
-"""``mascot check``: what a scenario describes and which of the paper's assumptions hold,
+"""`mascot check`: what a scenario describes and which of the paper's assumptions hold,
 without simulating.
 
 The report names each condition by the paper's own label: Assumption 1 (nonzero high-frequency
 gains, bounded disturbances), the spanning-tree condition of Theorem 1, the root condition on
-``lambda`` of eq. (2) and the conditions on ``epsilon`` stated after eq. (3).
+`lambda` of eq. (2) and the conditions on `epsilon` stated after eq. (5).
 """
 
 from __future__ import annotations
@@ -18,19 +18,12 @@ import numpy as np
 
 from .._epsilon import ExponentialDecay, RationalDecay
 from .._errors import MascotError
+from .._reference import format_roots, polynomial_text
+from ._assumptions import ASSUMPTION_1, EPSILON, LAMBDA_ROOTS, THEOREM_1, Finding
+from ._load import resolve_scenario
 from ._models import ResolvedModels
-from ._spec import (
-    ASSUMPTION_1,
-    EPSILON,
-    LAMBDA_ROOTS,
-    THEOREM_1,
-    Finding,
-    ResolvedScenario,
-    _polynomial,
-    format_roots,
-    read_document,
-    resolve_scenario,
-)
+from ._resolved import ResolvedScenario
+from ._toml import read_document
 
 __all__ = ["CheckReport", "check_scenario", "check_document"]
 
@@ -50,8 +43,8 @@ def _num(x: float) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class CheckReport:
-    """The outcome of :func:`check_scenario`: the report ``lines``, the ``failures`` (each an
-    assumption of the paper that does not hold) and ``warnings``. ``exit_code`` is 0 when all
+    """The outcome of [`mascot.check_scenario`][]: the report `lines`, the `failures` (each an
+    assumption of the paper that does not hold) and `warnings`. `exit_code` is 0 when all
     assumptions hold, 1 otherwise."""
 
     resolved: ResolvedScenario
@@ -73,14 +66,14 @@ class CheckReport:
 
 
 def check_scenario(path: str | Path) -> CheckReport:
-    """Validate the scenario file ``path`` and report on it (raises ScenarioError if the file is
+    """Validate the scenario file `path` and report on it (raises ScenarioError if the file is
     invalid; failing assumptions are reported, not raised)."""
     data, _ = read_document(path)
     return check_document(data, source=str(path))
 
 
 def check_document(data: Mapping[str, Any], *, source: str = "<scenario>") -> CheckReport:
-    """:func:`check_scenario` for a parsed document."""
+    """[`mascot.check_scenario`][] for a parsed document."""
     r = resolve_scenario(data, source=source)
     failures = list(r.failures)
     lines = [f"mascot check: {source}"]
@@ -184,7 +177,7 @@ def _lambda_lines(r: ResolvedScenario, row) -> None:
         if not any(np.array_equal(lam, d) for d in distinct):
             distinct.append(lam)
     for k, lam in enumerate(distinct[:3]):
-        row("lambda" if k == 0 else "", f"{_polynomial(lam)}: roots {format_roots(lam)}")
+        row("lambda" if k == 0 else "", f"{polynomial_text(lam)}: roots {format_roots(lam)}")
     if len(distinct) > 3:
         row("", f"... ({len(distinct)} distinct lambda rows)")
 

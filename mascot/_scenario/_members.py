@@ -1,5 +1,5 @@
 """Ensemble members of a scenario file: the network, horizon and solver of the file, with the
-random initial values it declares (``{uniform = [low, high]}``) drawn again for every member."""
+random initial values it declares (`{uniform = [low, high]}`) drawn again for every member."""
 
 from __future__ import annotations
 
@@ -9,25 +9,28 @@ from typing import Any
 import numpy as np
 
 from .._errors import ScenarioError
+from ._context import _Ctx, _draw
+from ._initial_table import initial_x0
+from ._load import scenario_from_dict
 from ._models import evaluate_constants
 from ._scenario import Scenario
-from ._spec import _Ctx, _draw, _initial_x0, read_document, scenario_from_dict
+from ._toml import read_document
 
 MAX_MEMBERS = 1_000_000
 
 
 def member_rng(seed: int, member: int) -> np.random.Generator:
-    """The random stream of ``member`` (1-based) of an ensemble with seed ``seed``."""
+    """The random stream of `member` (1-based) of an ensemble with seed `seed`."""
     return np.random.default_rng([seed, member])
 
 
 def scenario_members(
     path: str | Path, *, members: int, seed: int = 0
 ) -> tuple[Scenario, np.ndarray, np.ndarray]:
-    """The scenario of the file ``path`` and ``members`` sets of initial values ``(x0, xi0)``,
-    each ``(members, n, m)``: member ``b`` draws every random initial value of the file
-    (``initial.x0``, ``initial.xi0``) from ``numpy.random.default_rng([seed, b])``. What is not
-    random (graph, agents, design, a fixed ``x0``) is the file's own, shared by every member.
+    """The scenario of the file `path` and `members` sets of initial values `(x0, xi0)`,
+    each `(members, n, m)`: member `b` draws every random initial value of the file
+    (`initial.x0`, `initial.xi0`) from `numpy.random.default_rng([seed, b])`. What is not
+    random (graph, agents, design, a fixed `x0`) is the file's own, shared by every member.
     """
     if isinstance(members, bool) or not isinstance(members, int) or members < 1:
         raise ScenarioError(f"members must be an integer >= 1, got {members!r}")
@@ -55,7 +58,7 @@ def scenario_members(
         rng = member_rng(seed, b + 1)
         draws: dict[str, Any] = {}
         xi1 = _draw(ctx, xi_spec, "initial.xi0", rng, n, constants)
-        x0s[b] = _initial_x0(ctx, init["x0"], n, m, rng, constants, draws)
+        x0s[b] = initial_x0(ctx, init["x0"], n, m, rng, constants, draws)
         if xi1 is not None:
             xi0s[b] = 0.0
             xi0s[b, :, 0] = xi1

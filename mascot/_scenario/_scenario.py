@@ -1,5 +1,5 @@
 """A scenario: a network with its initial values, horizon, output grid and solver; what a
-scenario file describes and what ``mascot run`` simulates."""
+scenario file describes and what `mascot run` simulates."""
 
 from __future__ import annotations
 
@@ -13,12 +13,13 @@ from .._network import Network
 from .._result import SimulationResult
 from .._simulate import simulate
 from .._solver._base import AbstractSolver
+from ._toml import spec_to_toml
 
 
 class Scenario(eqx.Module):
-    """Everything one simulation needs. ``spec`` is the complete, resolved description (every
+    """Everything one simulation needs. `spec` is the complete, resolved description (every
     random draw replaced by its value) from which the scenario file is written back;
-    ``draws`` records the values drawn from ``seed``."""
+    `draws` records the values drawn from `seed`."""
 
     name: str = eqx.field(static=True)
     network: Network
@@ -35,7 +36,7 @@ class Scenario(eqx.Module):
     def simulate(
         self, *, progress: Callable[[float, float], None] | None = None, throw: bool = True
     ) -> SimulationResult:
-        """Run :func:`mascot.simulate` with this scenario's settings."""
+        """Run [`mascot.simulate`][] with this scenario's settings."""
         return simulate(
             self.network,
             self.t1,
@@ -48,7 +49,5 @@ class Scenario(eqx.Module):
         )
 
     def to_toml(self) -> str:
-        """The complete scenario as TOML text (``mascot run`` on it reproduces this run)."""
-        from ._spec import spec_to_toml
-
+        """The complete scenario as TOML text (`mascot run` on it reproduces this run)."""
         return spec_to_toml(self.spec)

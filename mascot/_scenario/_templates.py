@@ -1,27 +1,28 @@
 """Named agent models and the scenario files shipped with mascot.
 
-A built-in agent kind (``kind = "norrbin_vessel"`` in ``[agents]``) is a named *expression
-template*: the very model entry a user would write with ``phi``, ``gains``, ``theta``, ``tau``
-and ``parameters``. Keys given beside ``kind`` override the template's (``parameters`` and
-``constants`` are merged name by name), so ``kind = "norrbin_vessel"`` with
-``parameters = { W = 0.3 }`` is a Norrbin vessel with another cubic damping.
+A built-in agent kind (`kind = "norrbin_vessel"` in `[agents]`) is a named *expression
+template*: the very model entry a user would write with `phi`, `gains`, `theta`, `tau`
+and `parameters`. Keys given beside `kind` override the template's (`parameters` and
+`constants` are merged name by name), so `kind = "norrbin_vessel"` with
+`parameters = { W = 0.3 }` is a Norrbin vessel with another cubic damping.
 
-The example scenarios (``mascot init --example NAME``) live in ``examples/*.toml`` beside this
-module; the paper's cases of :mod:`mascot._cases` are read from there, so ``mascot reproduce``
-and ``mascot run scenarios/example2.toml`` build the same computation.
+The example scenarios (`mascot init --example NAME`) live in `examples/*.toml` beside this
+module; the paper's cases of `mascot._cases` are read from there, so `mascot reproduce`
+and `mascot run scenarios/example2.toml` build the same computation.
 """
 
 from __future__ import annotations
 
 import copy
 import tomllib
+from collections.abc import Mapping
 from importlib import resources
 from typing import Any
 
 from .._errors import ScenarioError
 
 # Example 1 of the paper: the Norrbin course model T theta'' + theta' + W theta'^3 = M psi + rho,
-# x1 = theta, x2 = theta', u = psi (ALGORITHM.md section 5).
+# x1 = theta, x2 = theta', u = psi (docs/algorithm.md section 5).
 NORRBIN_VESSEL: dict[str, Any] = {
     "parameters": {
         "W": "0.4 - 0.05*i",
@@ -58,9 +59,17 @@ AGENT_TEMPLATES: dict[str, dict[str, Any]] = {
 }
 
 
-def register_agent_template(kind: str, template: dict[str, Any]) -> None:
-    """Make ``kind = "<kind>"`` in ``[agents]`` stand for the model entry ``template`` (keys
-    ``phi``, ``gains``, ``theta``, ``tau``, ``parameters``, ``constants``)."""
+def register_agent_template(kind: str, template: Mapping[str, Any]) -> None:
+    """Makes `kind = "<kind>"` in the `[agents]` table of scenario files stand for a model
+    entry of custom expressions; the keys given beside `kind` override the template's
+    (`parameters` and `constants` are merged name by name).
+
+    **Arguments:**
+
+    - `kind`: the name (not `custom`).
+    - `template`: the model entry, with the keys `phi`, `gains`, `theta`, `tau`,
+      `parameters`, `constants` of `docs/scenario.md`; it is copied.
+    """
     if not isinstance(kind, str) or not kind or kind == "custom":
         raise ScenarioError(f"register_agent_template: kind must be a name, got {kind!r}")
     AGENT_TEMPLATES[kind] = copy.deepcopy(dict(template))
@@ -85,12 +94,12 @@ DEFAULT_TEMPLATE = "custom"
 
 
 def example_names() -> tuple[str, ...]:
-    """The names accepted by ``mascot init --example``."""
+    """The names accepted by `mascot init --example`."""
     return (DEFAULT_TEMPLATE, *EXAMPLES)
 
 
 def example_text(name: str) -> str:
-    """The text of a shipped scenario file (``custom``: the commented template)."""
+    """The text of a shipped scenario file (`custom`: the commented template)."""
     if name not in example_names():
         raise ScenarioError(f"unknown example {name!r}; one of {', '.join(example_names())}")
     return resources.files(__package__).joinpath("examples", f"{name}.toml").read_text("utf-8")
