@@ -4,18 +4,39 @@ networks of uncertain nonlinear strict-feedback agents.
 The central algorithm is Wang, Wang, Ding & Ji, "Distributed Consensus of Nonlinear Multi-Agent
 Systems With Mismatched Uncertainties and Unknown High-Frequency Gains": each agent hears only
 its neighbours' outputs, builds a reference output (eq. (2)) and tracks it by adaptive
-backstepping with Nussbaum gains (eqs. (3)-(9)), for any order ``m``.
+backstepping with Nussbaum gains (eqs. (3)-(11)), for any order `m`. docs/algorithm.md maps each
+equation to the code (`mascot docs algorithm` prints it).
 
-Data flow: graph -> agents -> reference generator -> controller design -> closed loop ->
-integrate -> metrics -> plots.
+The public names, in data-flow order:
+
+- graph: `Topology`;
+- agents: `Agent`, `AbstractRegressor`, `FunctionRegressor`, `AbstractDisturbance`,
+    `FunctionDisturbance`, `Sinusoid`; the paper's agents `example2_agent`, `norrbin_vessel`,
+    `norrbin_parameters`, `third_order_agent`;
+- reference generator (eq. (2)): `ReferenceGenerator`, `binomial_lambda`, `check_lambda`,
+    `lambda_roots`;
+- controller design (eqs. (3)-(11)): `BacksteppingDesign`, `AbstractNussbaum`, `SquaredCosine`,
+    `SquaredSine`, `ExponentialCosine`, `AbstractEpsilon`, `ExponentialDecay`, `RationalDecay`;
+- closed loop: `Network`;
+- integration: `AbstractSolver`, `RosenbrockW`, `AutoSwitch`, `Multirate`, `simulate`,
+    `SimulationResult`, `simulate_ensemble`, `EnsembleResult`;
+- metrics: `metrics`, `Metrics`, `settling_time`;
+- figures and output folders: `plot_states`, `plot_states_grid`, `plot_spread`,
+    `plot_controls`, `plot_nussbaum`, `plot_topology`, `plot_ensemble_spread`, `figures_for`,
+    `write_results`, `read_results`;
+- scenario files (docs/scenario.md, `mascot docs scenario`): `Scenario`, `load_scenario`,
+    `scenario_from_dict`, `scenario_from_text`, `check_scenario`, `CheckReport`,
+    `scenario_members`, `ExpressionRegressor`, `ExpressionDisturbance`, `ExpressionEpsilon`,
+    `expression_agent`, `register_agent_kind`, `register_agent_template`;
+- the paper's cases: `PAPER_CASES`, `paper_scenario`, `paper_case_spec`;
+- errors: `MascotError` and its subclasses `TopologyError`, `ModelError`, `DesignError`,
+    `ScenarioError`, `DivergenceError`;
+- `__version__`.
 """
 
-import jax as _jax
+from . import _runtime
 
-from . import _xla
-
-_xla.configure()
-_jax.config.update("jax_enable_x64", True)
+_runtime.configure()
 
 from ._agent import AbstractDisturbance as AbstractDisturbance
 from ._agent import AbstractRegressor as AbstractRegressor
@@ -27,9 +48,6 @@ from ._cases import PAPER_CASES as PAPER_CASES
 from ._cases import paper_case_spec as paper_case_spec
 from ._cases import paper_scenario as paper_scenario
 from ._design._backstepping import BacksteppingDesign as BacksteppingDesign
-from ._design._backstepping import ControlSignals as ControlSignals
-from ._design._backstepping import control as control
-from ._design._layout import StateLayout as StateLayout
 from ._ensemble import EnsembleResult as EnsembleResult
 from ._ensemble import simulate_ensemble as simulate_ensemble
 from ._epsilon import AbstractEpsilon as AbstractEpsilon
@@ -42,20 +60,15 @@ from ._errors import ModelError as ModelError
 from ._errors import ScenarioError as ScenarioError
 from ._errors import TopologyError as TopologyError
 from ._graph import Topology as Topology
-from ._graph_generators import complete as complete
-from ._graph_generators import path as path
-from ._graph_generators import random_spanning_digraph as random_spanning_digraph
-from ._graph_generators import ring as ring
-from ._graph_generators import star as star
 from ._io import read_results as read_results
 from ._io import write_results as write_results
 from ._library import example2_agent as example2_agent
 from ._library import norrbin_parameters as norrbin_parameters
 from ._library import norrbin_vessel as norrbin_vessel
 from ._library import third_order_agent as third_order_agent
+from ._metrics import Metrics as Metrics
 from ._metrics import metrics as metrics
 from ._metrics import settling_time as settling_time
-from ._network import ClosedLoop as ClosedLoop
 from ._network import Network as Network
 from ._nussbaum import AbstractNussbaum as AbstractNussbaum
 from ._nussbaum import ExponentialCosine as ExponentialCosine
@@ -74,20 +87,19 @@ from ._reference import binomial_lambda as binomial_lambda
 from ._reference import check_lambda as check_lambda
 from ._reference import lambda_roots as lambda_roots
 from ._result import SimulationResult as SimulationResult
+from ._scenario._agents_table import register_agent_kind as register_agent_kind
 from ._scenario._check import CheckReport as CheckReport
 from ._scenario._check import check_scenario as check_scenario
+from ._scenario._expression_models import ExpressionDisturbance as ExpressionDisturbance
+from ._scenario._expression_models import ExpressionEpsilon as ExpressionEpsilon
+from ._scenario._expression_models import ExpressionRegressor as ExpressionRegressor
+from ._scenario._load import load_scenario as load_scenario
+from ._scenario._load import scenario_from_dict as scenario_from_dict
+from ._scenario._load import scenario_from_text as scenario_from_text
 from ._scenario._members import scenario_members as scenario_members
-from ._scenario._models import ExpressionDisturbance as ExpressionDisturbance
-from ._scenario._models import ExpressionEpsilon as ExpressionEpsilon
-from ._scenario._models import ExpressionRegressor as ExpressionRegressor
 from ._scenario._models import expression_agent as expression_agent
 from ._scenario._scenario import Scenario as Scenario
-from ._scenario._spec import load_scenario as load_scenario
-from ._scenario._spec import scenario_from_dict as scenario_from_dict
-from ._scenario._spec import scenario_from_text as scenario_from_text
-from ._scenario._spec import spec_to_toml as spec_to_toml
-from ._scenario._templates import example_names as example_names
-from ._scenario._templates import example_text as example_text
+from ._scenario._templates import register_agent_template as register_agent_template
 from ._simulate import simulate as simulate
 from ._solver._base import AbstractSolver as AbstractSolver
 from ._solver._multirate import Multirate as Multirate

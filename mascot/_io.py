@@ -1,8 +1,8 @@
 """Writing and reading a run's output folder.
 
-An output folder holds ``trajectory.nc`` (the simulation Dataset, netCDF4), ``metrics.json``
-(strict JSON; ``null`` stands for a non-finite number), ``scenario.toml`` (the scenario text as
-given) and one ``<name>.png`` per figure. It is written atomically: everything goes into a
+An output folder holds `trajectory.nc` (the simulation Dataset, netCDF4), `metrics.json`
+(strict JSON; `null` stands for a non-finite number), `scenario.toml` (the scenario text as
+given) and one `<name>.png` per figure. It is written atomically: everything goes into a
 temporary folder beside the destination, which is moved into place only once complete.
 """
 
@@ -23,6 +23,8 @@ import numpy as np
 if TYPE_CHECKING:  # xarray and matplotlib load when results are written or read
     import xarray as xr
     from matplotlib.figure import Figure
+
+    from ._metrics import Metrics
 
 from ._errors import MascotError
 
@@ -49,11 +51,23 @@ def _target(out: str | os.PathLike[str]) -> Path:
     return path.resolve() if path.is_symlink() else path.absolute()
 
 
-def check_output_dir(out: str | os.PathLike[str], *, force: bool) -> Path:
+def check_output_dir(
+    out: str | os.PathLike[str], *, force: bool, option: str = "force=True"
+) -> Path:
     """Check that `out` can receive results, before any work is done.
 
     Valid: `out` does not exist, is an empty folder, or is a non-empty folder and `force` is
-    true. Returns the absolute path. Raises `OutputDirError` otherwise.
+    true.
+
+    **Arguments:**
+
+    - `out`: the output folder.
+    - `force`: whether a non-empty folder may be replaced.
+    - `option`: how the error message names the switch that replaces a non-empty folder
+        (`force=True` in Python, `--force` on the command line).
+
+    **Returns:** the absolute path of `out`. Raises `OutputDirError` when `out` cannot receive
+    results.
     """
     path = _target(out)
     if path.exists():
@@ -65,7 +79,7 @@ def check_output_dir(out: str | os.PathLike[str], *, force: bool) -> Path:
         if not force and any(path.iterdir()):
             raise OutputDirError(
                 f"out={str(path)!r} is a folder that is not empty; choose a new or empty "
-                "folder, or pass force=True (--force) to replace its content."
+                f"folder, or pass {option} to replace its content."
             )
     elif not path.parent.is_dir() and path.parent.exists():
         raise OutputDirError(
@@ -135,7 +149,11 @@ def _jsonable(value: Any, where: str, replaced: list[str]) -> Any:
     )
 
 
-def _metrics_text(metrics: Mapping[str, Any], complete: bool) -> str:
+def _metrics_text(metrics: Mapping[str, Any] | Metrics, complete: bool) -> str:
+    from ._metrics import Metrics
+
+    if isinstance(metrics, Metrics):
+        metrics = metrics.to_dict()
     if not isinstance(metrics, Mapping):
         raise MascotError(f"metrics must be a mapping, got {type(metrics).__name__}.")
     replaced: list[str] = []
@@ -193,7 +211,7 @@ def write_results(
     out: str | os.PathLike[str],
     *,
     dataset: xr.Dataset,
-    metrics: Mapping[str, Any],
+    metrics: Mapping[str, Any] | Metrics,
     scenario_text: str,
     figures: Mapping[str, Figure] | None = None,
     force: bool = False,
@@ -206,8 +224,9 @@ def write_results(
     - `out`: the folder to create. It may not exist, or be empty; a non-empty folder is refused
         unless `force`, in which case its content is replaced.
     - `dataset`: the simulation result, written to `trajectory.nc`.
-    - `metrics`: summary numbers, written to `metrics.json`. Non-finite floats become `null` and
-        their key paths are listed under `"non_finite_replaced"`.
+    - `metrics`: summary numbers, written to `metrics.json`: a [`mascot.Metrics`][] (its
+        `to_dict()`) or a mapping. Non-finite floats become `null` and their key paths are
+        listed under `"non_finite_replaced"`.
     - `scenario_text`: the scenario TOML, written verbatim to `scenario.toml`.
     - `figures`: `{name: Figure}`, each saved as `<name>.png`.
     - `force`: replace a non-empty `out`.
@@ -264,9 +283,14 @@ def write_results(
 
 
 def read_results(out: str | os.PathLike[str]) -> tuple[xr.Dataset, dict[str, Any]]:
-    """Load `(dataset, metrics)` from a folder written by `write_results`.
+    """Load a folder written by [`mascot.write_results`][].
 
-    The dataset is loaded into memory and its file closed. Times stay float seconds.
+    **Arguments:**
+
+    - `out`: the results folder.
+
+    **Returns:** `(dataset, metrics)`: the Dataset of `trajectory.nc`, loaded into memory and
+    its file closed (times stay float seconds), and the content of `metrics.json`.
     """
     import xarray as xr
 

@@ -1,18 +1,31 @@
-"""Consensus metrics of a simulation (the paper's objectives (i) and (ii), Theorem 1)."""
+"""Consensus metrics of a simulation: the paper's objectives (i) (every closed-loop signal stays
+bounded) and (ii) (the outputs reach consensus), Theorem 1."""
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+from typing import Any, Literal
 
 import numpy as np
 
 from ._errors import MascotError
 from ._result import SimulationResult
 
+__all__ = ["Metrics", "metrics", "settling_time"]
+
 
 def settling_time(ts: np.ndarray, spread: np.ndarray, band: float) -> float | None:
-    """The first time after which ``spread`` stays below ``band`` up to the end of the grid;
-    ``None`` when it never settles (or ends above the band)."""
+    """The first time after which `spread` stays below `band` up to the end of the grid.
+
+    **Arguments:**
+
+    - `ts`: the output times, shape `(T,)`.
+    - `spread`: the output spread at each time, shape `(T,)`.
+    - `band`: the settling band.
+
+    **Returns:** the settling time, or `None` when the spread never settles (or ends above the
+    band).
+    """
     above = np.flatnonzero(~(spread < band))
     if above.size == 0:
         return float(ts[0])
@@ -22,29 +35,97 @@ def settling_time(ts: np.ndarray, spread: np.ndarray, band: float) -> float | No
     return float(ts[last + 1])
 
 
+@dataclasses.dataclass(frozen=True)
+class Metrics:
+    """Summary numbers of a run, as [`mascot.metrics`][] computes them.
+
+    Agents are numbered `1..n`; per-agent lists are in agent order. A field that does not apply
+    is `None`: the trajectory fields of a run that stopped before its first output time, the
+    root fields in case C1, `diverged` of a run that completed. [`mascot.Metrics.to_dict`][]
+    gives the content of `metrics.json`.
+    """
+
+    complete: bool
+    """Whether the run reached `t1`."""
+    message: str
+    """Where the run ended and, when it stopped early, why."""
+    t_final: float
+    """The time the run reached."""
+    case: Literal["C1", "C2"]
+    """`"C1"` if every agent has a neighbour, `"C2"` if one agent (the root) has none."""
+    gamma_i: list[float]
+    """`gamma_i = lambda_{i,1} / d_i` of eq. (2) per agent; the root's constant at its index."""
+    root: int | None
+    """Case C2: the root agent."""
+    gamma_root: float | None
+    """Case C2: the root's constant `gamma`, the value every output converges to (objective
+    (ii))."""
+    solver: dict[str, Any]
+    """The solver's statistics (steps, rejected steps, evaluations, wall time, tolerances)."""
+    diverged: dict[str, Any] | None
+    """Where a run that stopped early diverged: `time`, `agent`, `signal`."""
+    initial_spread: float | None
+    """`max_ij |y_i - y_j|` at the first output time."""
+    final_spread: float | None
+    """`max_ij |y_i - y_j|` at the last output time: objective (ii), consensus."""
+    spread_reduction: float | None
+    """`initial_spread / final_spread`; `None` when the final spread is zero."""
+    settling_band: float | None
+    """The band that `settling_time` refers to."""
+    settling_time: float | None
+    """The time after which the spread stays below `settling_band` (objective (ii)); `None`
+    when it never settles."""
+    peak_abs_u: list[float]
+    """`max |u_i|` per agent over every accepted step and every output time: objective (i)."""
+    peak_abs_u_max: float
+    """The largest of `peak_abs_u`."""
+    peak_abs_x: list[list[float]]
+    """`max |x_{i,l}|` per agent and step over every accepted step and every output time:
+    objective (i)."""
+    peak_abs_x_max_per_step: list[float]
+    """The largest of `peak_abs_x` over the agents, per step."""
+    final_abs_z: list[list[float]] | None
+    """`|z_{i,l}|` of the backstepping errors (eq. (3)) at the last output time, per agent
+    and step."""
+    final_distance_to_gamma_root: list[float] | None
+    """Case C2: `|y_i(t_end) - gamma_root|` per agent at the last output time (objective
+    (ii))."""
+    all_finite: bool
+    """Whether every saved state and every controller signal is finite: objective (i)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a `dict` of JSON types, in field order: the content of
+        `metrics.json`."""
+        return dataclasses.asdict(self)
+
+
 def metrics(
     result: SimulationResult,
     *,
     band: float | None = None,
     rel_band: float = 0.01,
     dataset=None,
-) -> dict[str, Any]:
-    """Summary numbers of a run.
+) -> Metrics:
+    """Summary numbers of a run: its spread, settling time, peaks and, in case C2, the distance
+    of every output to the root's constant.
 
-    - ``spread``: ``max_ij |y_i - y_j|`` initially and finally; ``settling_time``: the time after
-      which the spread stays below ``band`` (default ``rel_band`` = 1% of the initial spread);
-    - ``peak_abs_u`` (per agent), ``peak_abs_x`` (per agent and step): over every accepted step
-      and every output time;
-    - ``final_abs_z`` (per agent and step) and ``all_finite`` over every saved signal;
-    - in case C2, ``final_distance_to_root_gamma``: ``|y_i(t1) - gamma_root|`` per agent.
+    **Arguments:**
 
-    ``dataset`` (``result.to_xarray()``) may be passed to avoid computing it twice.
+    - `result`: a [`mascot.SimulationResult`][].
+    - `band`: the settling band of `settling_time`; by default `rel_band` times the initial
+        spread.
+    - `rel_band`: the default band as a fraction of the initial spread, in `(0, 1)`.
+    - `dataset`: `result.to_xarray()`, when the caller has it already (it is computed
+        otherwise).
+
+    **Returns:** a [`mascot.Metrics`][].
     """
     if not (0 < rel_band < 1):
         raise MascotError(f"rel_band must lie in (0, 1), got {rel_band!r}")
     ts, spread = result.ts, result.spread
+    facts = _run_facts(result)
     if ts.size == 0:
-        return _without_trajectory(result)
+        return _without_trajectory(result, facts)
     initial = float(spread[0])
     band = rel_band * initial if band is None else float(band)
     ds = result.to_xarray() if dataset is None else dataset
@@ -55,57 +136,58 @@ def metrics(
     # may overshoot the step values slightly).
     peak_u = np.maximum(result.peak_u, np.nanmax(np.abs(ds["u"].values), axis=0))
     peak_x = np.maximum(result.peak_x, np.nanmax(np.abs(ds["x"].values), axis=0))
-    out: dict[str, Any] = {
-        **_run_facts(result),
-        "spread_initial": initial,
-        "spread_final": float(spread[-1]),
-        "spread_reduction": initial / float(spread[-1]) if spread[-1] > 0 else None,
-        "settling_band": band,
-        "settling_time": settling_time(ts, spread, band),
-        "peak_abs_u": peak_u.tolist(),
-        "peak_abs_u_max": float(np.max(peak_u)),
-        "peak_abs_x": peak_x.tolist(),
-        "peak_abs_x_max_per_step": np.max(peak_x, axis=0).tolist(),
-        "final_abs_z": np.abs(ds["z"].values[-1]).tolist(),
-        "all_finite": finite,
-    }
-    roots = result.network.topology.roots
-    if len(roots) == 1:
-        root = roots[0]
-        gamma = float(result.gammas[root - 1])
-        out["root"] = root
-        out["root_gamma"] = gamma
-        out["final_distance_to_root_gamma"] = np.abs(result.y[-1] - gamma).tolist()
-    return out
+    gamma_root = facts["gamma_root"]
+    return Metrics(
+        **facts,
+        initial_spread=initial,
+        final_spread=float(spread[-1]),
+        spread_reduction=initial / float(spread[-1]) if spread[-1] > 0 else None,
+        settling_band=band,
+        settling_time=settling_time(ts, spread, band),
+        peak_abs_u=peak_u.tolist(),
+        peak_abs_u_max=float(np.max(peak_u)),
+        peak_abs_x=peak_x.tolist(),
+        peak_abs_x_max_per_step=np.max(peak_x, axis=0).tolist(),
+        final_abs_z=np.abs(ds["z"].values[-1]).tolist(),
+        final_distance_to_gamma_root=(
+            None if gamma_root is None else np.abs(result.y[-1] - gamma_root).tolist()
+        ),
+        all_finite=finite,
+    )
 
 
 def _run_facts(result: SimulationResult) -> dict[str, Any]:
-    """What every run reports, with or without a trajectory (and where it diverged)."""
+    """The fields every run reports, with or without a trajectory (and where it diverged)."""
+    roots = result.network.topology.roots
+    root = roots[0] if len(roots) == 1 else None
     return {
         "complete": result.complete,
         "message": result.message,
         "t_final": result.t_final,
         "case": result.network.topology.case,
-        "gamma": result.gammas.tolist(),
+        "gamma_i": result.gammas.tolist(),
+        "root": root,
+        "gamma_root": None if root is None else float(result.gammas[root - 1]),
         "solver": dict(result.stats),
-        **({"diverged": dict(result.diverged)} if result.diverged else {}),
+        "diverged": dict(result.diverged) if result.diverged else None,
     }
 
 
-def _without_trajectory(result: SimulationResult) -> dict[str, Any]:
+def _without_trajectory(result: SimulationResult, facts: dict[str, Any]) -> Metrics:
     """The metrics of a run that failed before its first output time (for example a vector
-    field that is not finite at ``t0``): what the solver knows, every trajectory value ``None``."""
-    return {
-        **_run_facts(result),
-        "spread_initial": None,
-        "spread_final": None,
-        "spread_reduction": None,
-        "settling_band": None,
-        "settling_time": None,
-        "peak_abs_u": np.asarray(result.peak_u).tolist(),
-        "peak_abs_u_max": float(np.max(result.peak_u)),
-        "peak_abs_x": np.asarray(result.peak_x).tolist(),
-        "peak_abs_x_max_per_step": np.max(result.peak_x, axis=0).tolist(),
-        "final_abs_z": None,
-        "all_finite": False,
-    }
+    field that is not finite at `t0`): what the solver knows, every trajectory field `None`."""
+    return Metrics(
+        **facts,
+        initial_spread=None,
+        final_spread=None,
+        spread_reduction=None,
+        settling_band=None,
+        settling_time=None,
+        peak_abs_u=np.asarray(result.peak_u).tolist(),
+        peak_abs_u_max=float(np.max(result.peak_u)),
+        peak_abs_x=np.asarray(result.peak_x).tolist(),
+        peak_abs_x_max_per_step=np.max(result.peak_x, axis=0).tolist(),
+        final_abs_z=None,
+        final_distance_to_gamma_root=None,
+        all_finite=False,
+    )

@@ -22,6 +22,7 @@ from ._errors import MascotError
 __all__ = [
     "figures_for",
     "plot_controls",
+    "plot_ensemble_spread",
     "plot_nussbaum",
     "plot_spread",
     "plot_states",
@@ -61,8 +62,8 @@ def _require(ds: xr.Dataset, *names: str) -> None:
 
 
 def _title(ds: xr.Dataset, what: str) -> str:
-    case = ds.attrs.get("case")
-    title = f"{case}: {what}" if case else what
+    name = ds.attrs.get("name")
+    title = f"{name}: {what}" if name else what
     if int(ds.attrs.get("complete", 1)) == 0:
         title += " (incomplete run)"
     return title
@@ -102,7 +103,15 @@ def _check_step(ds: xr.Dataset, step: int) -> None:
 
 
 def plot_states(ds: xr.Dataset, step: int = 1) -> Figure:
-    """`x_{i,step}` of every agent against time, one line per agent."""
+    """`x_{i,step}` of every agent against time, one line per agent.
+
+    **Arguments:**
+
+    - `ds`: a simulation Dataset ([`mascot.SimulationResult`][]`.to_xarray()`).
+    - `step`: the step `l` of the state `x_{i,l}` to draw, in `1..m`.
+
+    **Returns:** a new `Figure`.
+    """
     _require(ds, "x")
     _check_step(ds, step)
     fig, axes = _figure()
@@ -116,7 +125,14 @@ def plot_states(ds: xr.Dataset, step: int = 1) -> Figure:
 
 
 def plot_states_grid(ds: xr.Dataset) -> Figure:
-    """One panel per step `l`, showing `x_{i,l}` of every agent (the paper's state figures)."""
+    """One panel per step `l`, showing `x_{i,l}` of every agent (the paper's state figures).
+
+    **Arguments:**
+
+    - `ds`: a simulation Dataset.
+
+    **Returns:** a new `Figure`.
+    """
     _require(ds, "x")
     steps = [int(s) for s in ds["step"].values]
     fig, axes = _figure(len(steps), 1, height=1.2 + 2.4 * len(steps))
@@ -131,7 +147,14 @@ def plot_states_grid(ds: xr.Dataset) -> Figure:
 
 def plot_spread(ds: xr.Dataset) -> Figure:
     """The output spread `max_ij |y_i - y_j|` against time, on a log axis, with the settling
-    band `ds.attrs["settling_band"]` when present."""
+    band `ds.attrs["settling_band"]` when present.
+
+    **Arguments:**
+
+    - `ds`: a simulation Dataset.
+
+    **Returns:** a new `Figure`.
+    """
     _require(ds, "spread")
     fig, axes = _figure()
     ax = axes[0, 0]
@@ -175,7 +198,15 @@ def _symlog_scale(values: np.ndarray) -> dict[str, float] | None:
 
 
 def plot_controls(ds: xr.Dataset) -> Figure:
-    """The control `u_i` of every agent against time; symlog axis for a wide range."""
+    """The control `u_i` of every agent against time; a symlog axis when the values span more
+    than three decades.
+
+    **Arguments:**
+
+    - `ds`: a simulation Dataset.
+
+    **Returns:** a new `Figure`.
+    """
     _require(ds, "u")
     fig, axes = _figure()
     ax = axes[0, 0]
@@ -192,7 +223,14 @@ def plot_controls(ds: xr.Dataset) -> Figure:
 
 def plot_nussbaum(ds: xr.Dataset) -> Figure:
     """The Nussbaum gain `k_{i,l}` and `N(k_{i,l})` for every step that has one: one row per
-    step, `k` on the left and `N(k)` on the right."""
+    step, `k` on the left and `N(k)` on the right.
+
+    **Arguments:**
+
+    - `ds`: a simulation Dataset.
+
+    **Returns:** a new `Figure`.
+    """
     _require(ds, "k", "nussbaum")
     steps = [int(s) for s in ds["step"].values if np.isfinite(ds["k"].sel(step=s).values).any()]
     if not steps:
@@ -231,8 +269,16 @@ def _check_graph(n: int, edges: Sequence[tuple[int, int, float]], roots: Sequenc
 
 
 def topology_layout(n: int, edges: Sequence[tuple[int, int, float]]) -> np.ndarray:
-    """Deterministic node positions, shape `(n, 2)`, row `i - 1` for agent `i`: a circle
-    (agent 1 on top, clockwise) for `n <= 30`, else a seeded spring layout."""
+    """Deterministic node positions: a circle (agent 1 on top, clockwise) for `n <= 30`, else a
+    seeded spring layout.
+
+    **Arguments:**
+
+    - `n`: the number of agents.
+    - `edges`: `(j, i, w)` per edge, agents numbered `1..n`.
+
+    **Returns:** the positions, shape `(n, 2)`, row `i - 1` for agent `i`.
+    """
     _check_graph(n, edges, ())
     if n <= _CIRCULAR_MAX_AGENTS:
         angle = np.pi / 2 - 2 * np.pi * np.arange(n) / n
@@ -254,7 +300,18 @@ def plot_topology(
 ) -> Figure:
     """The directed communication graph: an arrow `j -> i` for each `(j, i, w)`, meaning agent
     `i` hears agent `j`. Roots (agents that hear nobody) are highlighted; weights are shown
-    when they are not all equal. For more than 200 agents only a text summary is drawn."""
+    when they are not all equal. For more than 200 agents only a text summary is drawn.
+
+    **Arguments:**
+
+    - `n`: the number of agents.
+    - `edges`: `(j, i, w)` per edge, agents numbered `1..n` (as [`mascot.Topology`][]`.edges()`
+        gives them).
+    - `roots`: the agents to highlight as roots.
+    - `title`: the figure's title; by default "communication graph".
+
+    **Returns:** a new `Figure`.
+    """
     from matplotlib.patches import FancyArrowPatch
 
     edges = [tuple(e) for e in edges]
@@ -339,8 +396,16 @@ def figures_for(
     edges: Sequence[tuple[int, int, float]],
     roots: Sequence[int] = (),
 ) -> dict[str, Figure]:
-    """The standard figure set, keyed by file stem: `states`, `x1`, `x2` (when `m >= 2`),
-    `spread`, `controls`, `nussbaum` and `topology`."""
+    """The standard figure set of a run.
+
+    **Arguments:**
+
+    - `ds`: a simulation Dataset.
+    - `n`, `edges`, `roots`: the communication graph, as in [`mascot.plot_topology`][].
+
+    **Returns:** the figures keyed by file stem: `states`, `x1`, `x2` (when `m >= 2`),
+    `spread`, `controls`, `nussbaum` and `topology`.
+    """
     _require(ds, "x", "u", "spread", "k", "nussbaum")
     if ds.sizes["agent"] != n:
         raise MascotError(f"n={n!r} does not match the dataset's {ds.sizes['agent']} agents.")
@@ -350,16 +415,24 @@ def figures_for(
     figures["spread"] = plot_spread(ds)
     figures["controls"] = plot_controls(ds)
     figures["nussbaum"] = plot_nussbaum(ds)
-    case = ds.attrs.get("case")
+    name = ds.attrs.get("name")
     figures["topology"] = plot_topology(
-        n, edges, roots, title=f"{case}: communication graph" if case else None
+        n, edges, roots, title=f"{name}: communication graph" if name else None
     )
     return figures
 
 
 def plot_ensemble_spread(ds: xr.Dataset) -> Figure:
-    """The spread of every member of an ensemble Dataset (dimension ``member``) on a log axis,
-    with the median and the 5-95 % band over the members."""
+    """The spread of every member of an ensemble on a log axis, with the median and the 5-95 %
+    band over the members.
+
+    **Arguments:**
+
+    - `ds`: an ensemble Dataset ([`mascot.EnsembleResult`][]`.to_xarray()`, with a `member`
+        dimension).
+
+    **Returns:** a new `Figure`.
+    """
     _require(ds, "spread")
     if "member" not in ds["spread"].dims:
         raise MascotError("plot_ensemble_spread needs an ensemble Dataset (a 'member' dimension)")

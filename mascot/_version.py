@@ -1,3 +1,5 @@
+"""The version of the installed mascot distribution."""
+
 from importlib.metadata import PackageNotFoundError, version
 
 try:

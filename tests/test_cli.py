@@ -70,7 +70,8 @@ def test_reproduce_writes_every_output(reproduced, case):
         np.testing.assert_allclose(spread, y.max(axis=1) - y.min(axis=1))
     m = json.loads((d / "metrics.json").read_text())
     assert m["t1"] == 2.0 and m["seed"] == 3 and m["complete"] is True
-    assert m["spread_final"] < m["spread_initial"]
+    assert m["final_spread"] < m["initial_spread"]
+    assert m["name"] == case and "case_name" not in m
     for key in (
         "settling_time",
         "peak_abs_u",
@@ -84,7 +85,12 @@ def test_reproduce_writes_every_output(reproduced, case):
         assert key in m
     if case == "example1_s2":
         assert "root_gamma" in m["random_initial_values"]
-        assert len(m["final_distance_to_root_gamma"]) == 5
+        assert m["case"] == "C2" and m["root"] == 1
+        assert m["gamma_root"] == m["gamma_i"][0] == m["random_initial_values"]["root_gamma"]
+        assert len(m["final_distance_to_gamma_root"]) == 5
+    else:
+        assert m["case"] == "C1" and m["root"] is None and m["gamma_root"] is None
+        assert m["final_distance_to_gamma_root"] is None
 
 
 def test_scenario_file_reruns_to_the_same_trajectories(reproduced, tmp_path):
@@ -114,7 +120,8 @@ def test_existing_results_are_refused_without_force(reproduced, capsys):
     )
     assert code == 2
     err = capsys.readouterr().err
-    assert "example2" in err and "--force" in err or "force" in err
+    assert "example2" in err and "--force" in err and "force=True" not in err
+    assert err.strip().count("\n") == 0
     assert sorted(p.name for p in (reproduced / "example2").iterdir()) == before
 
 

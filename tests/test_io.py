@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -12,6 +13,7 @@ from matplotlib.figure import Figure
 
 from mascot._errors import MascotError
 from mascot._io import OutputDirError, check_output_dir, read_results, write_results
+from mascot._metrics import Metrics
 
 SCENARIO = '[case]\nname = "tiny"\n# a comment kept verbatim\n'
 
@@ -41,7 +43,7 @@ def make_dataset(n: int = 3, m: int = 2, q: int = 3, samples: int = 11) -> xr.Da
     attrs = {
         "scenario": SCENARIO,
         "mascot_version": "0.1.0",
-        "case": "tiny",
+        "name": "tiny",
         "steps": 120,
         "rejected_steps": 3,
         "rhs_evaluations": 800,
@@ -75,7 +77,7 @@ def test_round_trip(tmp_path):
     out = write_results(
         tmp_path / "run",
         dataset=ds,
-        metrics={"spread_final": 0.01},
+        metrics={"final_spread": 0.01},
         scenario_text=SCENARIO,
         figures={"states": figure()},
     )
@@ -95,8 +97,19 @@ def test_round_trip(tmp_path):
         k: (v.item() if isinstance(v, np.generic) else v) for k, v in back.attrs.items()
     } == expected
     assert back["x"].encoding["zlib"] and back["x"].encoding["complevel"] == 4
-    assert metrics == {"spread_final": 0.01, "complete": True, "non_finite_replaced": []}
+    assert metrics == {"final_spread": 0.01, "complete": True, "non_finite_replaced": []}
     assert "complete" not in ds.attrs  # the caller's dataset is not modified
+
+
+def test_a_metrics_object_is_written_as_its_dict(tmp_path):
+    fields = {f.name: None for f in dataclasses.fields(Metrics)}
+    metrics = Metrics(**{**fields, "final_spread": 0.5, "peak_abs_u": [1.0, math.inf]})
+    out = write_results(
+        tmp_path / "run", dataset=make_dataset(), metrics=metrics, scenario_text=SCENARIO
+    )
+    content = strict_json((out / "metrics.json").read_text())
+    expected = {**metrics.to_dict(), "peak_abs_u": [1.0, None], "complete": True}
+    assert content == {**expected, "non_finite_replaced": ["peak_abs_u[1]"]}
 
 
 def test_metrics_strict_json(tmp_path):
@@ -141,8 +154,12 @@ def test_refuses_non_empty_without_force(tmp_path):
     with pytest.raises(OutputDirError, match="not empty") as info:
         check_output_dir(out, force=False)
     assert str(out) in str(info.value)
-    with pytest.raises(OutputDirError, match="force"):
+    with pytest.raises(OutputDirError, match="force") as info:
         write_results(out, dataset=make_dataset(), metrics={}, scenario_text=SCENARIO)
+    assert "pass force=True" in str(info.value) and "--force" not in str(info.value)
+    with pytest.raises(OutputDirError, match="pass --force") as info:
+        check_output_dir(out, force=False, option="--force")
+    assert "force=True" not in str(info.value)
     assert listing(out) == ["old.txt"] and (out / "old.txt").read_text() == "keep me"
     assert listing(tmp_path) == ["run", "run/old.txt"]
     assert check_output_dir(out, force=True) == out

@@ -1,5 +1,8 @@
 """The paper's three simulation cases reach consensus (Theorem 1), with every signal finite."""
 
+import dataclasses
+import json
+
 import numpy as np
 import pytest
 
@@ -24,8 +27,9 @@ def test_consensus_at_30_s(case):
     assert r.ts[0] == 0.0 and r.ts[-1] == pytest.approx(30.0)
     assert r.spread[-1] < r.spread[0] / 100, (r.spread[0], r.spread[-1])
     m = mascot.metrics(r)
-    assert m["all_finite"]
-    assert m["settling_time"] is not None and m["settling_time"] < 30.0
+    assert isinstance(m, mascot.Metrics)
+    assert m.all_finite
+    assert m.settling_time is not None and m.settling_time < 30.0
     assert np.all(np.isfinite(r.peak_u)) and np.all(r.peak_u > 0)
     # peaks over accepted steps bound the peaks seen on the (interpolated) output grid, up to
     # the interpolant's overshoot between steps; the reported peaks cover both
@@ -34,8 +38,8 @@ def test_consensus_at_30_s(case):
     grid_x = np.nanmax(np.abs(ds["x"].values), axis=0)
     assert np.all(r.peak_u >= grid_u * (1 - 1e-3))
     assert np.all(r.peak_x >= grid_x * (1 - 1e-3))
-    assert np.all(np.asarray(m["peak_abs_u"]) >= np.maximum(r.peak_u, grid_u))
-    assert np.all(np.asarray(m["peak_abs_x"]) >= np.maximum(r.peak_x, grid_x))
+    assert np.all(np.asarray(m.peak_abs_u) >= np.maximum(r.peak_u, grid_u))
+    assert np.all(np.asarray(m.peak_abs_x) >= np.maximum(r.peak_x, grid_x))
 
 
 def test_s2_converges_towards_the_roots_gamma(case):
@@ -52,6 +56,13 @@ def test_s2_converges_towards_the_roots_gamma(case):
     dist = np.abs(r.y[-1] - gamma1)
     assert np.all(dist < 0.02), dist
     assert np.max(dist) < np.max(dist0) / 50
+    m = mascot.metrics(r, dataset=ds)
+    assert m.case == "C2" and m.root == 1 and m.gamma_root == gamma1 == m.gamma_i[0]
+    np.testing.assert_array_equal(m.final_distance_to_gamma_root, dist)
+    d = m.to_dict()
+    assert list(d) == [f.name for f in dataclasses.fields(mascot.Metrics)]
+    assert d["final_spread"] == m.final_spread == r.spread[-1]
+    json.dumps(d, allow_nan=False)  # JSON types only
 
 
 def test_example1_vessels_have_mixed_gain_signs():

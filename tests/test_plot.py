@@ -37,7 +37,7 @@ def make_dataset(n: int = 5, m: int = 2, samples: int = 51, u_scale: float = 1.0
     variables["u"] = (("time", "agent"), u)
     variables["spread"] = (("time",), x[:, :, 0].max(axis=1) - x[:, :, 0].min(axis=1))
     coords = {"time": time, "agent": agents, "step": np.arange(1, m + 1)}
-    return xr.Dataset(variables, coords=coords, attrs={"case": "S1", "complete": 1})
+    return xr.Dataset(variables, coords=coords, attrs={"name": "S1", "complete": 1})
 
 
 def lines(ax):

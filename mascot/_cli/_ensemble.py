@@ -1,4 +1,4 @@
-"""``mascot ensemble``: many members of one scenario file, in vectorised batches on every core."""
+"""`mascot ensemble`: many members of one scenario file, in vectorised batches on every core."""
 
 from __future__ import annotations
 
@@ -6,8 +6,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ._common import EXIT_DIVERGED, EXIT_OK, Progress, console
 
-def add_parser(sub) -> None:
+
+def add_parsers(sub) -> None:
+    """Add the `ensemble` command to the subparsers `sub`."""
     e = sub.add_parser(
         "ensemble",
         help="simulate many members of a scenario file (its random initial values redrawn)",
@@ -18,6 +21,7 @@ def add_parser(sub) -> None:
     e.add_argument("--out", required=True, help="output folder")
     e.add_argument("--force", action="store_true", help="replace existing results")
     e.add_argument("--quiet", action="store_true", help="no progress display")
+    e.set_defaults(handler=cmd_ensemble)
 
 
 def _summary_line(summary: dict[str, Any]) -> str:
@@ -33,21 +37,23 @@ def _summary_line(summary: dict[str, Any]) -> str:
     )
 
 
-def cmd_ensemble(args, progress_cls, console) -> int:
-    from . import _xla
-    from ._ensemble import simulate_ensemble
-    from ._io import check_output_dir, write_results
-    from ._plot import plot_ensemble_spread
-    from ._scenario._members import scenario_members
-    from ._version import __version__
+def cmd_ensemble(args) -> int:
+    """`mascot ensemble`: the members' dataset, summary and spread figure into `--out`; exit 3
+    when a member did not complete."""
+    from .._ensemble import simulate_ensemble
+    from .._io import check_output_dir, write_results
+    from .._plot import plot_ensemble_spread
+    from .._runtime import _xla
+    from .._scenario._members import scenario_members
+    from .._version import __version__
 
     _xla.use_every_core()  # before anything starts JAX's backends: one worker per core
     out = Path(args.out)
-    check_output_dir(out, force=args.force)
+    check_output_dir(out, force=args.force, option="--force")
     scenario, x0s, xi0s = scenario_members(args.scenario, members=args.members, seed=args.seed)
     text = Path(args.scenario).read_text(encoding="utf-8")
     started = time.perf_counter()
-    progress = progress_cls(f"{scenario.name} x {args.members}", scenario.t1, args.quiet)
+    progress = Progress(f"{scenario.name} x {args.members}", scenario.t1, args.quiet)
     try:
         result = simulate_ensemble(
             scenario.network,
@@ -62,7 +68,7 @@ def cmd_ensemble(args, progress_cls, console) -> int:
         progress.close()
     ds = result.to_xarray()
     ds.attrs.update(
-        {"scenario": text, "mascot_version": __version__, "case": scenario.name, "seed": args.seed}
+        {"scenario": text, "mascot_version": __version__, "name": scenario.name, "seed": args.seed}
     )
     summary = result.summary()
     summary.update(
@@ -89,4 +95,4 @@ def cmd_ensemble(args, progress_cls, console) -> int:
     console().print(_summary_line(summary))
     elapsed = time.perf_counter() - started  # the simulation, the dataset and the writing
     console().print(f"results written to {out}/ ({elapsed:.1f} s, writing included)")
-    return 0 if summary["completed"] == summary["members"] else 3
+    return EXIT_OK if summary["completed"] == summary["members"] else EXIT_DIVERGED

@@ -1,0 +1,5 @@
+"""`python -m mascot._cli`: the `mascot` command."""
+
+from . import entry
+
+entry()
