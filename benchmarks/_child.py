@@ -11,8 +11,8 @@ import sys
 def run_child(
     code: str, *args: object, timeout: float | None = None, env: dict[str, str] | None = None
 ) -> dict:
-    """``python -c code args...`` (``env``: variables to set in the child); the child prints
-    one line ``RESULT {json}``."""
+    """`python -c code args...` (`env`: variables to set in the child); the child prints
+    one line `RESULT {json}`."""
     proc = subprocess.run(
         [sys.executable, "-c", code, *map(str, args)],
         capture_output=True,

@@ -9,8 +9,8 @@ from typing import Any
 
 
 def write_json(path: Path | str, data: Any, *, indent: int = 2, strip: Path | None = None) -> None:
-    """Write ``data`` as JSON to ``path``, replacing it atomically (an interrupted write leaves
-    the file as it was). ``strip``: a folder whose paths are written relative to it, so that
+    """Write `data` as JSON to `path`, replacing it atomically (an interrupted write leaves
+    the file as it was). `strip`: a folder whose paths are written relative to it, so that
     the file names no machine."""
     path = Path(path)
     text = json.dumps(data, indent=indent, default=float) + "\n"

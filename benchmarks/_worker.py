@@ -1,13 +1,13 @@
-"""One measurement in its own process: ``python benchmarks/_worker.py JOB.json``.
+"""One measurement in its own process: `python benchmarks/_worker.py JOB.json`.
 
-The harness (``run.py``) starts a worker per measurement so that it can stop one that runs past
+The harness (`run.py`) starts a worker per measurement so that it can stop one that runs past
 its wall-clock cap, and so that compiled code of one method never warms another. A worker
-writes its progress to ``job["state"]`` (JSON, replaced atomically) after every phase: the
+writes its progress to `job["state"]` (JSON, replaced atomically) after every phase: the
 harness reads what finished even when it had to stop the worker.
 
-Job kinds: ``reference`` (SciPy Radau at rtol 1e-10), ``scipy`` (solve_ivp BDF / LSODA),
-``diffrax`` (Tsit5 / Kvaerno5), ``compile_order`` (mascot's compile time for one order m).
-mascot's own cold and warm runs are a ``python -c`` program (see ``run.py``), not a worker.
+Job kinds: `reference` (SciPy Radau at rtol 1e-10), `scipy` (solve_ivp BDF / LSODA),
+`diffrax` (Tsit5 / Kvaerno5), `compile_order` (mascot's compile time for one order m).
+mascot's own cold and warm runs are a `python -c` program (see `run.py`), not a worker.
 """
 
 from __future__ import annotations
@@ -124,9 +124,9 @@ def _load_ref(job):
 
 
 def _ladder(job, st: State, run_once, extra: dict | None = None):
-    """Tune, then time. For each rtol of ``job["ladder"]`` (loosest first) run once; the first
-    whose error is at most ``job["target"]`` (mascot's error) is the chosen setting and is run
-    again up to ``job["reps"]`` times. ``run_once(rtol, atol) -> (wall, info)``."""
+    """Tune, then time. For each rtol of `job["ladder"]` (loosest first) run once; the first
+    whose error is at most `job["target"]` (mascot's error) is the chosen setting and is run
+    again up to `job["reps"]` times. `run_once(rtol, atol) -> (wall, info)`."""
     tries = st.data.setdefault("tries", [])
     chosen = None
     ladder = list(job["ladder"])
@@ -276,7 +276,7 @@ def job_diffrax(job, st: State):
 def job_compile_order(job, st: State):
     """mascot's compile time for a small network of order m: the first simulate minus the
     faster of two more (the second call can still compile the dataset's signals, which a
-    first call that ends before its second loop has compiled leaves for it: m = 2 0.4 s)."""
+    first call that ends before its second loop leaves for it)."""
     t0 = time.perf_counter()
     import mascot
 
@@ -297,7 +297,7 @@ def job_compile_order(job, st: State):
         for i in range(1, n + 1)
     ]
     net = mascot.Network(
-        mascot.ring(n),
+        mascot.Topology.ring(n),
         agents,
         mascot.BacksteppingDesign(c=3.0, mu=0.5, rho=1.0),
         mascot.ReferenceGenerator(mascot.binomial_lambda(m)),

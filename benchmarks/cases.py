@@ -40,7 +40,7 @@ GRID_DT = 0.05  # output grid spacing [s] (horizons of 5 s and more)
 
 
 def scenario_source(case: Case, t1: float) -> str:
-    """Python source that builds the scenario ``sc`` (used verbatim by the cold process)."""
+    """Python source that builds the scenario `sc` (used verbatim by the cold process)."""
     if case.scenario == "third_order":
         return f"sc = mascot.scenario_from_dict(mascot._cases.third_order_spec(t1={t1!r}))"
     return f"sc = mascot.paper_scenario({case.scenario!r}, t1={t1!r}, seed={SEED})"
@@ -55,8 +55,8 @@ def build_scenario(case: Case, t1: float):
 
 
 def grid(t1: float) -> np.ndarray:
-    """The common output grid: mascot's default ``ts`` (20 points per second, at least 101),
-    so that ``sc.simulate()`` reports on it."""
+    """The common output grid: mascot's default `ts` (20 points per second, at least 101),
+    so that `sc.simulate()` reports on it."""
     return np.linspace(0.0, t1, max(101, int(round(t1 / GRID_DT)) + 1))
 
 
@@ -70,7 +70,7 @@ def problem_hash(P) -> str:
 
 
 def max_error(x1: np.ndarray, ref: np.ndarray) -> float:
-    """``max_{i, t} |x_{i,1}(t) - x_ref_{i,1}(t)|`` for arrays of shape (n, T); inf when the
+    """`max_{i, t} |x_{i,1}(t) - x_ref_{i,1}(t)|` for arrays of shape (n, T); inf when the
     run did not reach the end or produced non-finite values."""
     x1 = np.asarray(x1, float)
     if x1.shape != ref.shape or not np.all(np.isfinite(x1)):

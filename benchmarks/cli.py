@@ -1,16 +1,16 @@
-"""Cold runs of the command line: ``mascot reproduce --cases CASE`` in a new process, as a user
+"""Cold runs of the command line: `mascot reproduce --cases CASE` in a new process, as a user
 types it, with an empty compile cache.
 
     python benchmarks/cli.py                        # the paper cases, 5 runs each
     python benchmarks/cli.py --cases example2 --runs 3 --out cli.json
 
-Each run is a new ``python -c`` process that calls the command's entry point
-(``mascot._cli``) with ``MASCOT_CACHE_DIR`` set to a new, empty folder and ``--out`` to a new
+Each run is a new `python -c` process that calls the command's entry point
+(`mascot._cli`) with `MASCOT_CACHE_DIR` set to a new, empty folder and `--out` to a new
 folder; the time runs
 from starting the process to its exit (Python's start-up, the imports, building, compiling,
 the run, the netCDF file and the figures). A run that exits with an error or leaves no
 results stops the benchmark. Then the same command once more on the filled cache
-(``cached``: what a user's second run costs). Reported: the median and every run.
+(`cached`: what a user's second run costs). Reported: the median and every run.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ COMMAND = "import sys; from mascot._cli import entry; sys.argv[0] = 'mascot'; sy
 
 
 def one_run(case: str, cache: Path, out: Path) -> float:
-    """Seconds from the start of ``mascot reproduce --cases case`` to its exit."""
+    """Seconds from the start of `mascot reproduce --cases case` to its exit."""
     env = {**os.environ, "MASCOT_CACHE_DIR": str(cache)}
     argv = [sys.executable, "-c", COMMAND, "reproduce", "--cases", case, "--out", str(out)]
     start = time.perf_counter()

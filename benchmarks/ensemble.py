@@ -5,11 +5,11 @@
 
 Members draw x_{i,1}(0) in [-pi, pi] and x_{i,2}(0) in [-pi/2, pi/2] (the paper's ranges),
 xi(0) = x(0). Each B runs in its own process: the first call (compile + run) and, with
-``--second``, a second call on the same shapes (run only). Reported: seconds per member,
+`--second`, a second call on the same shapes (run only). Reported: seconds per member,
 success rate, median final spread, steps of the slowest member.
 
-The process runs on every core (``PJRT_NPROC`` = the number of processors, ``--threads`` to
-choose), as ``mascot ensemble`` does: one worker per core, each with its own batch.
+The process runs on every core (`PJRT_NPROC` = the number of processors, `--threads` to
+choose), as `mascot ensemble` does: one worker per core, each with its own batch.
 """
 
 from __future__ import annotations

@@ -3,14 +3,14 @@
     python benchmarks/run.py [--quick] [--cases ex1_s1 ex2_30 ...] [--out benchmarks/results.json]
 
 For every case: a reference solution (SciPy Radau, rtol 1e-10, atol 1e-12, cached under
-``benchmarks/.cache/``); mascot cold (a fresh ``python -c`` process: import, compile, run) and
-warm (the same call again in that process); then SciPy ``solve_ivp`` BDF and LSODA on a NumPy
-right-hand side and diffrax Tsit5 and Kvaerno5 on the same field in ``jax.numpy``
-(``benchmarks/baselines.py``). Each baseline is tuned to be at least as accurate as mascot: the
-loosest rtol of the ladder (atol = rtol * 1e-3) whose max error of ``x_{i,1}`` on the 0.05 s
-grid is at most mascot's. Wall times are medians (5 runs; 1 run where a run takes over 30 s,
-fewer where the runs so far took over 150 s). A run past ``--cap`` seconds is stopped and
-reported as a timeout. Prints a table and writes JSON with the machine's description.
+`benchmarks/.cache/`); mascot cold (a fresh `python -c` process: import, compile, run) and
+warm (the same call again in that process); then SciPy `solve_ivp` BDF and LSODA on a NumPy
+right-hand side and diffrax Tsit5 and Kvaerno5 on the same field in `jax.numpy`
+(`benchmarks/baselines.py`, on `benchmarks/references/`). Each baseline is tuned to be at least
+as accurate as mascot: the loosest rtol of the ladder (atol = rtol * 1e-3) whose max error of
+`x_{i,1}` on the 0.05 s grid is at most mascot's. Wall times are medians (5 runs; 1 run where
+a run takes over 30 s, fewer where the runs so far took over 150 s). A run past `--cap` seconds
+is stopped and reported as a timeout. Prints a table and writes JSON with the machine's description.
 
 Every measurement runs in its own process, one at a time.
 """
@@ -121,8 +121,8 @@ _JOB_ID = [0]
 
 
 def run_process(argv, state_path: Path, cap: float, log_path: Path, startup_cap: float) -> dict:
-    """Run ``argv``; stop it when a phase it reports runs past ``cap`` seconds (or it reports
-    nothing for ``startup_cap`` seconds). Returns its last reported state."""
+    """Run `argv`; stop it when a phase it reports runs past `cap` seconds (or it reports
+    nothing for `startup_cap` seconds). Returns its last reported state."""
     if state_path.exists():
         state_path.unlink()
     start = time.time()
@@ -523,7 +523,7 @@ def markdown(rows: list[list[str]]) -> str:
 
 
 def _orders_only(out_path: Path, quick: bool, cap: float, log) -> int:
-    """Measure the compile time per order and put it into ``out_path``, keeping the cases a
+    """Measure the compile time per order and put it into `out_path`, keeping the cases a
     full run wrote there (replaced atomically: an interrupted run leaves the file as it was)."""
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
     log("compile time by order m (3 agents on a ring)")

@@ -10,9 +10,9 @@ resident memory of the process, and the fitted exponent of (time per step) and (
 simulated second) against n. Agents have pseudo-random per-agent parameters (functions of the
 index i with incommensurate frequencies) and random initial values.
 
-The workers run on every core (``PJRT_NPROC`` = the number of processors, ``--threads`` to
-choose): mascot's default of one thread (``mascot._xla``) suits small networks, while 10^4
-agents ran 1.5 times faster on the 2 cores of the reference machine.
+The workers run on every core (`PJRT_NPROC` = the number of processors, `--threads` to
+choose): mascot's default of one thread suits small networks, and large ones gain from
+every core.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ out = {
     "n": n, "t1": t1, "build_s": build, "compile_s": compile_s,
     "run_s": r.stats["wall_time_s"], "steps": r.stats["accepted_steps"],
     "rejected": r.stats["rejected_steps"], "complete": r.complete,
-    "spread_initial": float(r.spread[0]), "spread_final": float(r.spread[-1]),
+    "initial_spread": float(r.spread[0]), "final_spread": float(r.spread[-1]),
     "method": method, "agent_steps": r.stats.get("agent_steps", r.stats["accepted_steps"] * n),
     "largest_part": r.stats.get("largest_part"),
     "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -93,7 +93,7 @@ def main() -> None:
         print(
             f"| {n} | {r['build_s']:.1f} | {r['compile_s']:.1f} | {r['run_s']:.1f} | "
             f"{r['per_sim_second_s']:.2f} | {r['steps']} | {r['us_per_step_per_agent']:.2f} | "
-            f"{r['peak_rss_mb']:.0f} | {r['spread_initial']:.2f} -> {r['spread_final']:.3g} |",
+            f"{r['peak_rss_mb']:.0f} | {r['initial_spread']:.2f} -> {r['final_spread']:.3g} |",
             flush=True,
         )
     result = {

@@ -15,6 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mascot  # noqa: E402
 from benchmarks import baselines  # noqa: E402
+from mascot._network import ClosedLoop  # noqa: E402
 
 CASES = ["example1_s1", "example1_s2", "example2", "third_order"]
 
@@ -37,7 +38,7 @@ def _maps(P, closed):
 
 
 def _mascot_rhs(rhs, maps, P, t, Y):
-    """mascot's field at my state ``Y`` (n, W), returned in my layout."""
+    """mascot's field at my state `Y` (n, W), returned in my layout."""
     y = tuple(Y[idx][:, cols] for idx, cols in maps)
     dy = rhs(t, tuple(mascot_arr(a) for a in y))
     out = np.zeros_like(Y)
@@ -76,7 +77,7 @@ def _close(a, b):
 def test_plain_rhs_matches_mascot(name):
     sc = _scenario(name)
     P = baselines.problem_from_scenario(sc)
-    closed = mascot.ClosedLoop(sc.network, P.gamma)
+    closed = ClosedLoop(sc.network, P.gamma)
     maps = _maps(P, closed)
     rhs = jax.jit(lambda t, y: closed.rhs(t, y))
     f_np = baselines.numpy_rhs(P)

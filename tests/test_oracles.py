@@ -1,8 +1,8 @@
-"""Self-consistency tests of the reference implementations in ``oracles.py``.
+"""Self-consistency tests of the reference implementations in `oracles.py`.
 
-These tests do not use the ``mascot`` package: they check the hand-derived closed forms
+These tests do not use the `mascot` package: they check the hand-derived closed forms
 against an independent SymPy derivation, and every time derivative that the controller
-builds (``varpi``, ``alpha'``) against finite differences along the exact flow.
+builds (`varpi`, `alpha'`) against finite differences along the exact flow.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ REGRESSORS_M2 = {
 
 
 def random_state(rng: np.random.Generator, m: int, p: int) -> dict:
-    """A random controller state and random design constants for order ``m``."""
+    """A random controller state and random design constants for order `m`."""
     return {
         "x": rng.normal(0.0, 1.0, m),
         "xi": rng.normal(0.0, 1.0, m),
@@ -113,7 +113,7 @@ def five_point(f, h: float):
 
 
 def assert_matches_difference_quotient(analytic, f, rtol, steps=(1e-3, 1e-4, 1e-5, 1e-6), what=""):
-    """``analytic`` agrees with a five-point difference quotient of ``f`` for some step.
+    """`analytic` agrees with a five-point difference quotient of `f` for some step.
 
     The closed loop is steep (slopes ~ zeta eta^2 |N(k)| / eps), so no single step size balances
     truncation and rounding error at every random state; a wrong derivative fails at all steps.
