@@ -47,7 +47,7 @@ from ._agent import Sinusoid as Sinusoid
 from ._cases import PAPER_CASES as PAPER_CASES
 from ._cases import paper_case_spec as paper_case_spec
 from ._cases import paper_scenario as paper_scenario
-from ._design._backstepping import BacksteppingDesign as BacksteppingDesign
+from ._design._constants import BacksteppingDesign as BacksteppingDesign
 from ._ensemble import EnsembleResult as EnsembleResult
 from ._ensemble import simulate_ensemble as simulate_ensemble
 from ._epsilon import AbstractEpsilon as AbstractEpsilon
@@ -59,6 +59,7 @@ from ._errors import MascotError as MascotError
 from ._errors import ModelError as ModelError
 from ._errors import ScenarioError as ScenarioError
 from ._errors import TopologyError as TopologyError
+from ._figures import figures_for as figures_for
 from ._graph import Topology as Topology
 from ._io import read_results as read_results
 from ._io import write_results as write_results
@@ -74,14 +75,13 @@ from ._nussbaum import AbstractNussbaum as AbstractNussbaum
 from ._nussbaum import ExponentialCosine as ExponentialCosine
 from ._nussbaum import SquaredCosine as SquaredCosine
 from ._nussbaum import SquaredSine as SquaredSine
-from ._plot import figures_for as figures_for
 from ._plot import plot_controls as plot_controls
 from ._plot import plot_ensemble_spread as plot_ensemble_spread
 from ._plot import plot_nussbaum as plot_nussbaum
 from ._plot import plot_spread as plot_spread
 from ._plot import plot_states as plot_states
 from ._plot import plot_states_grid as plot_states_grid
-from ._plot import plot_topology as plot_topology
+from ._plot_topology import plot_topology as plot_topology
 from ._reference import ReferenceGenerator as ReferenceGenerator
 from ._reference import binomial_lambda as binomial_lambda
 from ._reference import check_lambda as check_lambda

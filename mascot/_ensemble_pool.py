@@ -32,7 +32,7 @@ import numpy as np
 from ._ensemble_batch import Batch, host, join
 from ._ensemble_batch import take as take_rows
 from ._solver._base import DONE
-from ._solver._driver import FIRST_ROUND_STEPS, MAX_ROUND_STEPS
+from ._solver._driver import FIRST_ROUND_STEPS, next_round
 from ._solver._loop import KINDS, advance_members
 from ._solver._state import unfinished
 
@@ -41,7 +41,7 @@ from ._solver._state import unfinished
 COMPACT_MIN = 32
 # How often the progress display is updated while the workers run, in seconds.
 PROGRESS_SECONDS = 0.25
-# A worker's rounds last from ROUND_SECONDS to twice that.
+# A worker's rounds last from ROUND_SECONDS to twice that (`next_round`).
 ROUND_SECONDS = 0.25
 
 
@@ -170,14 +170,6 @@ class Pool:
         return jax.tree.map(lambda a: a[np.argsort(members)], join([s for _, s in self.finished]))
 
 
-def _next_round(steps: int, seconds: float) -> int:
-    """The steps of a worker's next round: rounds of `ROUND_SECONDS` to twice that (a
-    member that finishes early in a round waits for its end)."""
-    if seconds < ROUND_SECONDS:
-        return min(2 * steps, MAX_ROUND_STEPS)
-    return max(steps // 2, FIRST_ROUND_STEPS) if seconds > 2 * ROUND_SECONDS else steps
-
-
 def _sizes(slots: int) -> list[int]:
     """The batch sizes a worker of `slots` uses, largest first."""
     sizes = [slots]
@@ -242,7 +234,7 @@ def work(base, solver, pool: Pool, t_end, slots: int, compiles) -> None:
         t_now = np.asarray(batch.state.t)
         live = batch.members >= 0
         pool.report(batch.members[live], t_now[live])
-        per_round = _next_round(per_round, time.perf_counter() - started)
+        per_round = next_round(per_round, time.perf_counter() - started, ROUND_SECONDS)
 
 
 def run_pool(

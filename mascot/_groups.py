@@ -12,7 +12,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._agent import Agent
-from ._design._backstepping import AgentConstants, BacksteppingDesign, control
+from ._design._backstepping import AgentConstants, control
+from ._design._constants import BacksteppingDesign
 from ._design._layout import StateLayout
 from ._runtime._once import once
 from ._runtime._xla import client_threads

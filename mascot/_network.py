@@ -13,7 +13,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._agent import Agent, check_same_order
-from ._design._backstepping import AgentConstants, BacksteppingDesign, ControlSignals, control
+from ._design._backstepping import AgentConstants, ControlSignals, control
+from ._design._constants import BacksteppingDesign
 from ._design._known import check_known_steps
 from ._design._layout import StateLayout
 from ._errors import DesignError, ModelError, TopologyError

@@ -1,4 +1,5 @@
-"""Tests of mascot._plot: each function returns a Figure with the expected content."""
+"""Tests of the figures (mascot._plot, _plot_topology, _figures): each function returns a
+Figure with the expected content."""
 
 from __future__ import annotations
 
@@ -9,16 +10,15 @@ from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch
 
 from mascot._errors import MascotError
+from mascot._figures import figures_for
 from mascot._plot import (
-    figures_for,
     plot_controls,
     plot_nussbaum,
     plot_spread,
     plot_states,
     plot_states_grid,
-    plot_topology,
-    topology_layout,
 )
+from mascot._plot_topology import plot_topology, topology_layout
 
 S1 = [(1, 2, 1.0), (2, 1, 1.0), (2, 3, 1.0), (3, 4, 1.0), (4, 5, 1.0), (1, 5, 1.0)]
 

@@ -86,6 +86,15 @@ def test_round_lengths_double_while_rounds_are_short():
     assert _driver.next_round(_driver.MAX_ROUND_STEPS, 0.0) == _driver.MAX_ROUND_STEPS
 
 
+def test_round_lengths_halve_when_rounds_take_over_twice_the_target():
+    assert _driver.next_round(256, 2.5 * _driver.ROUND_SECONDS) == 128
+    assert _driver.next_round(_driver.FIRST_ROUND_STEPS, 10.0) == _driver.FIRST_ROUND_STEPS
+    # an ensemble's workers aim at shorter rounds with the same rule
+    assert _driver.next_round(256, 0.6, 0.25) == 128
+    assert _driver.next_round(256, 0.4, 0.25) == 256
+    assert _driver.next_round(256, 0.1, 0.25) == 512
+
+
 def test_the_initial_state_compiles_nothing():
     """The initial loop state is built on the host and transferred: JAX operations would each
     compile a small program in a new process (0.34 s of a cold run). Every leaf is a strongly

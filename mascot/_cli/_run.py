@@ -44,9 +44,9 @@ def simulate_and_write(scenario, out: Path, *, force: bool, quiet: bool, extra: 
     **Returns:** `(summary, result)`: the content of `metrics.json` and the
     [`mascot.SimulationResult`][].
     """
+    from .._figures import figures_for
     from .._io import check_output_dir, write_results
     from .._metrics import metrics as compute_metrics
-    from .._plot import figures_for
     from .._runtime._preload import Preload
     from .._version import __version__
 

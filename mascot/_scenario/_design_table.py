@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .._design._backstepping import BacksteppingDesign
+from .._design._constants import BacksteppingDesign
 from .._design._known import find_known_step_violation
 from .._epsilon import EPSILON_KINDS, AbstractEpsilon
 from .._errors import DesignError, MascotError, ModelError

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from .._agent import Agent
-from .._design._backstepping import BacksteppingDesign
+from .._design._constants import BacksteppingDesign
 from .._errors import MascotError, ScenarioError
 from .._graph import Topology
 from .._network import Network

@@ -3,9 +3,9 @@ of the other kind of step compiled on a thread meanwhile (`_runtime._compile`).
 
 A run advances in rounds of steps, not of simulated time: a round that ended at a fixed time
 would cut a step short there, and in an ensemble make every member wait for the slowest one
-over each piece. The first round takes `FIRST_ROUND_STEPS` steps; a round that took less than
-`ROUND_SECONDS` doubles the next one, up to `MAX_ROUND_STEPS`. Progress is reported after
-each.
+over each piece. Rounds are scheduled by `next_round` here and in the ensembles' workers
+(`_ensemble_pool`): the first takes `FIRST_ROUND_STEPS` steps, and the rounds are kept between
+a target duration and twice that. Progress is reported after each.
 """
 
 from __future__ import annotations
@@ -19,12 +19,17 @@ from .._runtime._compile import CompileAhead
 from ._loop import KINDS, compiled_advance
 from ._state import initial_state, unfinished_on_host
 
-FIRST_ROUND_STEPS, MAX_ROUND_STEPS, ROUND_SECONDS = 64, 1 << 16, 1.0
+FIRST_ROUND_STEPS, MAX_ROUND_STEPS = 64, 1 << 16
+ROUND_SECONDS = 1.0  # the target duration of a single run's rounds
 
 
-def next_round(steps: int, seconds: float) -> int:
-    """The length of the round after one of `steps` steps that took `seconds`."""
-    return min(2 * steps, MAX_ROUND_STEPS) if seconds < ROUND_SECONDS else steps
+def next_round(steps: int, seconds: float, target: float = ROUND_SECONDS) -> int:
+    """The steps of the round after one of `steps` steps that took `seconds`: twice as many
+    (up to `MAX_ROUND_STEPS`) below `target`, half as many (down to `FIRST_ROUND_STEPS`) above
+    twice the target, else as many."""
+    if seconds < target:
+        return min(2 * steps, MAX_ROUND_STEPS)
+    return max(steps // 2, FIRST_ROUND_STEPS) if seconds > 2 * target else steps
 
 
 def compile_other_kind(problem, solver, state, t_end) -> CompileAhead | None:
@@ -76,4 +81,4 @@ def run_rounds(solver, problem, t0, t1, grid, y0, *, progress=None, compiled=Non
     return state, {}
 
 
-__all__ = ["FIRST_ROUND_STEPS", "MAX_ROUND_STEPS", "compile_other_kind", "next_round", "run_rounds"]
+__all__ = ["FIRST_ROUND_STEPS", "compile_other_kind", "next_round", "run_rounds"]
