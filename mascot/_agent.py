@@ -216,3 +216,21 @@ def check_same_order(agents: Sequence[Agent]) -> int:
                 f"agent {i} has order {a.order} but agent 1 has order {m}; one network has one m"
             )
     return m
+
+
+def structure_key(agent: Agent):
+    """What agents of one group share: the tree structure and the leaves' shapes."""
+    leaves, treedef = jax.tree_util.tree_flatten(agent)
+    return treedef, tuple(jnp.shape(leaf) for leaf in leaves)
+
+
+def stack(items):
+    """The pytrees `items` stacked leaf by leaf (on the host unless a leaf is traced)."""
+
+    def stack_leaves(*xs):
+        if any(isinstance(x, jax.core.Tracer) for x in xs):
+            return jnp.stack(xs)
+        # One host-side stack: jnp.stack of thousands of small arrays is very slow.
+        return jnp.asarray(np.stack([np.asarray(x) for x in xs]))
+
+    return jax.tree.map(stack_leaves, *items)

@@ -14,10 +14,10 @@ import jax
 import numpy as np
 from jaxtyping import ArrayLike
 
+from ._agent import stack
 from ._ensemble_pool import Pool, run_pool
 from ._ensemble_result import EnsembleResult
 from ._errors import MascotError
-from ._groups import stack
 from ._network import ClosedLoop, Network
 from ._result import SimulationResult
 from ._runtime._xla import client_threads

@@ -46,24 +46,6 @@ class Group(eqx.Module):
         return np.asarray(self.index, dtype=np.int64)
 
 
-def structure_key(agent: Agent):
-    """What agents of one group share: the tree structure and the leaves' shapes."""
-    leaves, treedef = jax.tree_util.tree_flatten(agent)
-    return treedef, tuple(jnp.shape(leaf) for leaf in leaves)
-
-
-def stack(items):
-    """The pytrees `items` stacked leaf by leaf (on the host unless a leaf is traced)."""
-
-    def stack_leaves(*xs):
-        if any(isinstance(x, jax.core.Tracer) for x in xs):
-            return jnp.stack(xs)
-        # One host-side stack: jnp.stack of thousands of small arrays is very slow.
-        return jnp.asarray(np.stack([np.asarray(x) for x in xs]))
-
-    return jax.tree.map(stack_leaves, *items)
-
-
 def _pieces(k: int) -> list[int]:
     """Where a group of `k` agents is cut into independent pieces for its field: one piece
     per thread of the CPU client, each of at least `PIECE_MIN_AGENTS` agents. The runtime runs
@@ -150,4 +132,4 @@ def group_linearise(design: BacksteppingDesign, g: Group, w, t, s, method: str):
     return jax.vmap(one)(g.agents, g.const, w, s)
 
 
-__all__ = ["Group", "agent_rhs", "group_field", "group_linearise", "stack", "structure_key"]
+__all__ = ["Group", "agent_rhs", "group_field", "group_linearise"]

@@ -12,14 +12,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._agent import Agent, check_same_order
+from ._agent import Agent, check_same_order, stack, structure_key
 from ._design._backstepping import AgentConstants, ControlSignals, control
 from ._design._constants import BacksteppingDesign
 from ._design._known import check_known_steps
 from ._design._layout import StateLayout
 from ._errors import DesignError, ModelError, TopologyError
 from ._graph import Topology
-from ._groups import Group, group_field, group_linearise, stack, structure_key
+from ._groups import Group, group_field, group_linearise
 from ._reference import ReferenceGenerator
 from ._solver._field import AbstractField
 

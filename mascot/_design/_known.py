@@ -16,9 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._agent import Agent
+from .._agent import Agent, stack, structure_key
 from .._errors import DesignError
-from .._groups import stack, structure_key
 
 _PROBES = 7
 
