@@ -24,7 +24,15 @@ from ._graph_generators import (
     ring_edges,
     star_edges,
 )
-from ._keypath import check_interval, check_keys, check_number, check_pair, fail_with, show
+from ._keypath import (
+    check_interval,
+    check_keys,
+    check_kind,
+    check_number,
+    check_pair,
+    fail_with,
+    show,
+)
 
 MAX_AGENTS = 1_000_000
 GENERATORS: dict[str, tuple[str, ...]] = {
@@ -71,14 +79,30 @@ def read_graph_table(data: Mapping[str, Any], *, seed: int | None = None) -> Edg
         )
     form = forms[0]
     if form == "generator":
-        return _generated(data, seed)
-    check_keys(data, ("n", form), "", _fail)
-    n = data.get("n")
-    if n is not None:
-        n = _agent_count(n, "n")
-    if form == "adjacency":
-        return _adjacency(data["adjacency"], n)
-    return _edges(data["edges"], n)
+        edges = _generated(data, seed)
+        form = "weight_range" if data["generator"] == "random" else "weight"
+    else:
+        check_keys(data, ("n", form), "", _fail)
+        n = data.get("n")
+        if n is not None:
+            n = _agent_count(n, "n")
+        edges = _adjacency(data["adjacency"], n) if form == "adjacency" else _edges(data[form], n)
+    _check_in_degrees(edges, form)
+    return edges
+
+
+def _check_in_degrees(edges: Edges, path: str) -> None:
+    """Fails when an in-degree `d_i`, the sum of the weights agent `i` hears, overflows."""
+    n, _, receivers, weights = edges
+    with np.errstate(over="ignore"):
+        degrees = np.bincount(receivers, weights=weights, minlength=n)
+    bad = np.flatnonzero(~np.isfinite(degrees))
+    if bad.size:
+        _fail(
+            path,
+            f"the in-degree d_{bad[0] + 1} (the sum of the weights agent {bad[0] + 1} hears) "
+            "overflows float64; give smaller weights",
+        )
 
 
 def _edges(edges: Any, n: int | None) -> Edges:
@@ -163,9 +187,7 @@ def _adjacency(A: Any, n: int | None) -> Edges:
 
 
 def _generated(g: Mapping[str, Any], top_seed: int | None) -> Edges:
-    kind = g["generator"]
-    if kind not in GENERATORS:
-        _fail("generator", f"unknown generator {show(kind)}; one of {', '.join(GENERATORS)}")
+    kind = check_kind(g["generator"], "generator", _fail, tuple(GENERATORS), "generator")
     check_keys(g, ("generator", "n", *GENERATORS[kind]), "", _fail)
     if "n" not in g:
         _fail("n", f"missing (required by generator {kind!r}): the number of agents")

@@ -2,19 +2,27 @@
 
 An output folder holds `trajectory.nc` (the simulation Dataset, netCDF4), `metrics.json`
 (strict JSON; `null` stands for a non-finite number), `scenario.toml` (the scenario text as
-given) and one `<name>.png` per figure. It is written atomically: everything goes into a
-temporary folder beside the destination, which is moved into place only once complete.
+given), one `<name>.png` per figure and the marker file `.mascot-output`. It is written
+atomically: everything goes into a temporary folder beside the destination
+(`.<name>.tmp-<pid>-*`), which is moved into place only once complete, by one `rename` that
+fails when the destination is a folder that is not empty (a concurrent run's results are never
+replaced). With `force`, only a folder that holds the marker file is replaced. The folder and
+its files get the permissions the umask gives. Leftovers of a killed run beside the
+destination (`.<name>.tmp-<pid>-*`, `.<name>.old-<pid>-*`) are removed by the next write to the
+same place once their process `<pid>` is gone.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 import re
+import secrets
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,8 +41,10 @@ __all__ = ["OutputDirError", "check_output_dir", "read_results", "write_results"
 TRAJECTORY = "trajectory.nc"
 METRICS = "metrics.json"
 SCENARIO = "scenario.toml"
+MARKER = ".mascot-output"  # in every output folder: --force replaces only such a folder
 _COMPRESSION = {"zlib": True, "complevel": 4}
 _FIGURE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+_LEFTOVER = re.compile(r"(?:tmp|old|probe)-(\d+)-[A-Za-z0-9_]+")
 
 
 class OutputDirError(MascotError):
@@ -51,40 +61,78 @@ def _target(out: str | os.PathLike[str]) -> Path:
     return path.resolve() if path.is_symlink() else path.absolute()
 
 
+def _writable(path: Path) -> None:
+    """Fail unless a folder can be created beside `path` (in its nearest existing ancestor),
+    by creating and removing one."""
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputDirError(
+            f"out={str(path)!r}: its parent {str(folder)!r} exists and is not a folder."
+        )
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=f".{path.name}.probe-{os.getpid()}-", dir=folder))
+    except OSError as err:
+        raise OutputDirError(
+            f"out={str(path)!r} cannot be written: creating a folder in {str(folder)!r} "
+            f"failed ({err.strerror or err}); choose a folder you can write to."
+        ) from None
+
+
 def check_output_dir(
-    out: str | os.PathLike[str], *, force: bool, option: str = "force=True"
+    out: str | os.PathLike[str],
+    *,
+    force: bool,
+    option: str = "force=True",
+    inputs: Iterable[str | os.PathLike[str]] = (),
 ) -> Path:
     """Check that `out` can receive results, before any work is done.
 
-    Valid: `out` does not exist, is an empty folder, or is a non-empty folder and `force` is
-    true.
+    Valid: `out` does not exist, is an empty folder, or is a non-empty folder written by
+    mascot (it holds the marker file `.mascot-output`) and `force` is true; it contains none
+    of the `inputs`; and a folder can be created beside it (checked by creating and removing
+    one).
 
     **Arguments:**
 
     - `out`: the output folder.
-    - `force`: whether a non-empty folder may be replaced.
+    - `force`: whether a non-empty folder written by mascot may be replaced.
     - `option`: how the error message names the switch that replaces a non-empty folder
         (`force=True` in Python, `--force` on the command line).
+    - `inputs`: the files the run reads (a scenario file): `out` may not contain them.
 
     **Returns:** the absolute path of `out`. Raises `OutputDirError` when `out` cannot receive
     results.
     """
     path = _target(out)
+    real = path.resolve()
+    for given in inputs:
+        source = Path(given).expanduser().resolve()
+        if real == source or real in source.parents:
+            raise OutputDirError(
+                f"out={str(path)!r} contains the input {str(given)!r}; choose an output "
+                "folder that does not hold the files the run reads."
+            )
     if path.exists():
         if not path.is_dir():
             raise OutputDirError(
                 f"out={str(path)!r} exists and is not a folder; give a folder path that does "
                 "not exist yet, an empty folder, or remove the file."
             )
-        if not force and any(path.iterdir()):
-            raise OutputDirError(
-                f"out={str(path)!r} is a folder that is not empty; choose a new or empty "
-                f"folder, or pass {option} to replace its content."
-            )
-    elif not path.parent.is_dir() and path.parent.exists():
-        raise OutputDirError(
-            f"out={str(path)!r}: its parent {str(path.parent)!r} exists and is not a folder."
-        )
+        if any(path.iterdir()):
+            if not force:
+                raise OutputDirError(
+                    f"out={str(path)!r} is a folder that is not empty; choose a new or empty "
+                    f"folder, or pass {option} to replace its content."
+                )
+            if not (path / MARKER).is_file():
+                raise OutputDirError(
+                    f"out={str(path)!r} is not empty and was not written by mascot (it has no "
+                    f"{MARKER} file), so {option} does not replace it; choose a new or empty "
+                    "folder."
+                )
+    _writable(path)
     return path
 
 
@@ -185,24 +233,89 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
-def _move_into_place(tmp: Path, path: Path, parent: Path) -> None:
-    if not path.exists():
+def _alive(pid: int) -> bool:
+    if pid <= 0 or pid == os.getpid():
+        return pid > 0
+    try:
+        os.kill(pid, 0)  # signal 0: is there such a process (POSIX only)
+    except ProcessLookupError:
+        return False
+    except OSError:  # it exists (another user's), or the question failed: keep its folder
+        return True
+    return True
+
+
+def _remove_leftovers(parent: Path, name: str) -> None:
+    """Remove `.<name>.tmp-<pid>-*`, `.<name>.old-<pid>-*` and `.<name>.probe-<pid>-*` in
+    `parent` whose process `<pid>` is gone (a run killed while it wrote)."""
+    if os.name != "posix":  # os.kill(pid, 0) would end the process elsewhere
+        return
+    prefix = f".{name}."
+    try:
+        entries = [e for e in os.scandir(parent) if e.name.startswith(prefix)]
+    except OSError:
+        return
+    for entry in entries:
+        match = _LEFTOVER.fullmatch(entry.name[len(prefix) :])
+        if match and entry.is_dir(follow_symlinks=False) and not _alive(int(match[1])):
+            shutil.rmtree(entry.path, ignore_errors=True)
+
+
+def _umask() -> int:
+    try:  # Linux reports it without changing it
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _apply_umask(tmp: Path) -> None:
+    """Give `tmp` (made 0700 by `mkdtemp`) and its files the modes the umask gives."""
+    mask = _umask()
+    for file in tmp.iterdir():
+        os.chmod(file, (0o777 if file.is_dir() else 0o666) & ~mask)
+    os.chmod(tmp, 0o777 & ~mask)
+
+
+def _move_into_place(tmp: Path, path: Path, parent: Path, force: bool) -> None:
+    """Rename `tmp` to `path`: at once when `path` does not exist or is an empty folder (one
+    atomic `rename`, which fails on a folder that is not empty); with `force`, a non-empty
+    `path` holding the marker file is moved aside first and removed after."""
+    if os.name != "posix" and path.is_dir() and not any(path.iterdir()):
+        path.rmdir()  # elsewhere a rename does not replace an empty folder
+    try:
         os.rename(tmp, path)
         return
-    if not any(path.iterdir()):
-        try:
-            os.replace(tmp, path)  # POSIX replaces an empty folder atomically
-        except OSError:
-            path.rmdir()
-            os.rename(tmp, path)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=parent))
-    old.rmdir()
+    except OSError as err:
+        if err.errno not in (errno.EEXIST, errno.ENOTEMPTY) or not path.is_dir():
+            raise
+        if not force:
+            raise OutputDirError(
+                f"out={str(path)!r} was written by another process while this run went on "
+                "(it is no longer empty); nothing was replaced and these results were not "
+                "written."
+            ) from None
+    old = parent / f".{path.name}.old-{os.getpid()}-{secrets.token_hex(4)}"
     os.rename(path, old)
+    if not (old / MARKER).is_file():
+        os.rename(old, path)
+        raise OutputDirError(
+            f"out={str(path)!r} was replaced while this run went on by a folder mascot did "
+            f"not write (it has no {MARKER} file); nothing was replaced."
+        )
     try:
         os.rename(tmp, path)
     except BaseException:
-        os.rename(old, path)
+        try:
+            os.rename(old, path)
+        except OSError:
+            if path.exists():  # another run wrote path meanwhile: its results stand
+                shutil.rmtree(old, ignore_errors=True)
         raise
     shutil.rmtree(old, ignore_errors=True)
 
@@ -216,22 +329,28 @@ def write_results(
     figures: Mapping[str, Figure] | None = None,
     force: bool = False,
     complete: bool = True,
+    formats: tuple[str, ...] = ("png",),
+    dpi: int = 120,
 ) -> Path:
     """Write a run's results into the folder `out`, atomically.
 
     **Arguments:**
 
     - `out`: the folder to create. It may not exist, or be empty; a non-empty folder is refused
-        unless `force`, in which case its content is replaced.
+        unless `force`, in which case its content is replaced if mascot wrote it (it holds
+        the marker file `.mascot-output`).
     - `dataset`: the simulation result, written to `trajectory.nc`.
     - `metrics`: summary numbers, written to `metrics.json`: a [`mascot.Metrics`][] (its
         `to_dict()`) or a mapping. Non-finite floats become `null` and their key paths are
         listed under `"non_finite_replaced"`.
     - `scenario_text`: the scenario TOML, written verbatim to `scenario.toml`.
-    - `figures`: `{name: Figure}`, each saved as `<name>.png`.
-    - `force`: replace a non-empty `out`.
+    - `figures`: `{name: Figure}`, each saved as `<name>.<format>` for every `formats`.
+    - `force`: replace a non-empty `out` that mascot wrote.
     - `complete`: false for partial results of a diverged run; recorded as `complete` in
         `metrics.json` and in the dataset attributes.
+    - `formats`: the file formats of each figure (`png`, `pdf`, `svg`), saved as
+        `<name>.<format>`.
+    - `dpi`: the resolution of the PNG figures, in dots per inch.
 
     **Returns:** the absolute path of `out`. If anything fails (or is interrupted) the
     previous content of `out` is left untouched and no temporary folder remains.
@@ -257,19 +376,27 @@ def write_results(
     path = check_output_dir(out, force=force)
     parent = path.parent
     parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=parent))
+    _remove_leftovers(parent, path.name)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-{os.getpid()}-", dir=parent))
     try:
+        from ._version import __version__
+
+        (tmp / MARKER).write_text(f"written by mascot {__version__}\n", encoding="utf-8")
         _write_dataset(dataset, tmp / TRAJECTORY, complete)
         (tmp / METRICS).write_text(text, encoding="utf-8")
         (tmp / SCENARIO).write_text(scenario_text, encoding="utf-8")
         for name, fig in figures.items():
             # the figures use constrained layout: no second "tight" drawing pass needed
-            fig.savefig(tmp / f"{name}.png", dpi=120)
+            for fmt in formats:
+                fig.savefig(tmp / f"{name}.{fmt}", dpi=dpi)
+        _apply_umask(tmp)
         for file in tmp.iterdir():
             _fsync(file)
         _fsync(tmp)
         try:
-            _move_into_place(tmp, path, parent)
+            _move_into_place(tmp, path, parent, force)
+        except OutputDirError:
+            raise
         except OSError as error:
             raise OutputDirError(
                 f"could not move the results into out={str(path)!r} (did something else "

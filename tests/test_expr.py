@@ -459,10 +459,14 @@ def test_message_format():
         compile_all(" (x1 +\n  y)")
     with pytest.raises(ExpressionError, match=r"'é' .*\(column 5\)"):
         compile_all("x1 + é + x2")
-    # Identifiers are NFKC-normalised by the parser: a full-width x is x. Offsets count characters.
-    assert float(compile_all("\uff581 + 1")(jnp.array([2.0, 0.0, 0.0]), jnp.zeros(2))) == 3.0
-    with pytest.raises(ExpressionError, match=r"attribute access 'x2.real' .*\(column 5\)"):
-        compile_all("\uff581 + x2.real")
+    # The parser would NFKC-normalise a full-width x to x: the raw text is refused first, with
+    # the code point named. Offsets count characters.
+    with pytest.raises(
+        ExpressionError, match=r"non-ASCII character 'ｘ' \(U\+FF58\).*\(column 0\)"
+    ):
+        compile_all("\uff581 + 1")
+    with pytest.raises(ExpressionError, match=r"\(U\+FF11\) in 'x2 \+ x１' \(column 6\)"):
+        compile_all("x2 + x\uff11")
     with pytest.raises(ExpressionError, match=r"'xxxx[x.]*' \(column"):
         compile_all("x" * 200 + " + (")
 
@@ -643,11 +647,37 @@ def test_sentinel_is_never_called():
     assert not _fired
 
 
+_CONSTANT_ENV = {**CONSTANTS, "pi": np.pi, "e": np.e}
+
+
+def has_nonfinite_constant_part(tree):
+    """Whether a subtree of `tree` that uses no variable or parameter has a non-finite value
+    in the reference interpreter."""
+    for node in ast.walk(tree):
+        names = {
+            n.id for n in ast.walk(node) if isinstance(n, ast.Name) and n.id not in _NP_FUNCTIONS
+        }
+        if isinstance(node, ast.expr) and not names - set(_CONSTANT_ENV):
+            if isinstance(node, ast.Name) and node.id in _NP_FUNCTIONS:
+                continue
+            with np.errstate(all="ignore"):
+                if not np.isfinite(reference(node, _CONSTANT_ENV)):
+                    return True
+    return False
+
+
 @SETTINGS
 @given(trees(), envs_strategy)
 def test_generated_trees_match_numpy(tree, envs):
     text = render(tree)
-    expr = compile_all(text)
+    try:
+        expr = compile_all(text)
+    except ExpressionError as err:
+        # Refused exactly when a part without variables is not finite (e.g. sinh(1000.0)).
+        assert "a part without variables evaluates to" in str(err), err
+        assert has_nonfinite_constant_part(tree), text
+        return
+    assert not has_nonfinite_constant_part(tree), text
     check_against_reference(expr, tree, envs)
     # The text round-trips to the same tree, so the reference saw what the compiler saw.
     assert ast.dump(ast.parse(text, mode="eval").body) == ast.dump(tree)

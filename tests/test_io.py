@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from mascot._errors import MascotError
-from mascot._io import OutputDirError, check_output_dir, read_results, write_results
+from mascot._io import MARKER, OutputDirError, check_output_dir, read_results, write_results
 from mascot._metrics import Metrics
 
 SCENARIO = '[case]\nname = "tiny"\n# a comment kept verbatim\n'
@@ -82,7 +84,13 @@ def test_round_trip(tmp_path):
         figures={"states": figure()},
     )
     assert out == tmp_path / "run"
-    assert listing(out) == ["metrics.json", "scenario.toml", "states.png", "trajectory.nc"]
+    assert listing(out) == [
+        ".mascot-output",
+        "metrics.json",
+        "scenario.toml",
+        "states.png",
+        "trajectory.nc",
+    ]
     assert (out / "scenario.toml").read_text() == SCENARIO
     back, metrics = read_results(out)
     assert dict(back.sizes) == dict(ds.sizes)
@@ -162,13 +170,26 @@ def test_refuses_non_empty_without_force(tmp_path):
     assert "force=True" not in str(info.value)
     assert listing(out) == ["old.txt"] and (out / "old.txt").read_text() == "keep me"
     assert listing(tmp_path) == ["run", "run/old.txt"]
+    with pytest.raises(OutputDirError, match="not written by mascot"):
+        check_output_dir(out, force=True)  # --force replaces only what mascot wrote
+    (out / MARKER).write_text("")
     assert check_output_dir(out, force=True) == out
+
+
+def test_force_refuses_a_folder_mascot_did_not_write(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(OutputDirError, match=r"no \.mascot-output file"):
+        write_results(out, dataset=make_dataset(), metrics={}, scenario_text=SCENARIO, force=True)
+    assert listing(tmp_path) == ["run", "run/notes.txt"]
 
 
 def test_force_replaces(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     (out / "old.txt").write_text("old")
+    (out / MARKER).write_text("")
     write_results(out, dataset=make_dataset(), metrics={}, scenario_text=SCENARIO, force=True)
     assert "old.txt" not in listing(out) and "trajectory.nc" in listing(out)
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
@@ -216,6 +237,7 @@ def test_failure_mid_write_leaves_previous_content(tmp_path, force):
     out.mkdir()
     if force:
         (out / "old.txt").write_text("old")
+        (out / MARKER).write_text("")
     before = listing(out)
     with pytest.raises(Boom):
         write_results(
@@ -270,17 +292,86 @@ def test_failed_final_move_restores_previous_folder(tmp_path, monkeypatch):
     out = tmp_path / "run"
     out.mkdir()
     (out / "old.txt").write_text("old")
+    (out / MARKER).write_text("")
     rename = io.os.rename
-    calls = []
+    aside = []
 
     def rename_then_fail(src, dst):
-        calls.append((src, dst))
-        if len(calls) == 2:  # moving the new folder in, after the old one was set aside
+        if Path(src) == out:
+            aside.append(dst)
+        elif aside and Path(src) != Path(aside[0]):  # the new folder, the old one aside
             raise OSError("simulated failure")
         rename(src, dst)
 
     monkeypatch.setattr(io.os, "rename", rename_then_fail)
     with pytest.raises(OutputDirError, match="could not move"):
         write_results(out, dataset=make_dataset(), metrics={}, scenario_text=SCENARIO, force=True)
-    assert listing(out) == ["old.txt"]
+    assert aside and listing(out) == [".mascot-output", "old.txt"]
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_a_folder_filled_meanwhile_is_not_replaced(tmp_path, monkeypatch):
+    """The emptiness of `out` is checked again by the final move itself (one rename): results
+    another run wrote while this one went on stay, with or without `force`."""
+    import mascot._io as io
+
+    out = tmp_path / "run"
+    umask = io._apply_umask
+
+    def another_run_writes_first(tmp):
+        umask(tmp)
+        out.mkdir(exist_ok=True)
+        (out / "theirs.txt").write_text("theirs")
+
+    monkeypatch.setattr(io, "_apply_umask", another_run_writes_first)
+    with pytest.raises(OutputDirError, match="another process"):
+        write_results(out, dataset=make_dataset(), metrics={}, scenario_text=SCENARIO)
+    assert listing(out) == ["theirs.txt"]
+    (out / "theirs.txt").unlink()  # empty when checked, filled before the move
+    with pytest.raises(OutputDirError, match="did not write"):
+        write_results(out, dataset=make_dataset(), metrics={}, scenario_text=SCENARIO, force=True)
+    assert listing(out) == ["theirs.txt"]
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_only_dead_processes_leftovers_are_removed(tmp_path):
+    import subprocess
+    import sys
+
+    dead = subprocess.Popen([sys.executable, "-c", ""])
+    dead.wait()
+    stale = [f".run.tmp-{dead.pid}-a1b2c3d4", f".run.old-{dead.pid}-0f0f0f0f"]
+    kept = [
+        f".run.tmp-{os.getpid()}-inuse000",  # this process: in use
+        ".run.tmp-1-inuse111",  # a process that is alive
+        ".run.tmp-oldstyle",  # no process named: not known to be a leftover
+        f".other.tmp-{dead.pid}-a1b2c3d4",  # beside another folder
+    ]
+    for name in stale + kept:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "trajectory.nc").write_text("half")
+    write_results(tmp_path / "run", dataset=make_dataset(), metrics={}, scenario_text=SCENARIO)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["run", *kept])
+
+
+def test_the_folder_and_files_follow_the_umask(tmp_path):
+    previous = os.umask(0o027)
+    try:
+        out = write_results(
+            tmp_path / "run", dataset=make_dataset(), metrics={}, scenario_text=SCENARIO
+        )
+    finally:
+        os.umask(previous)
+    assert out.stat().st_mode & 0o777 == 0o750
+    assert {p.stat().st_mode & 0o777 for p in out.iterdir()} == {0o640}
+    assert (out / MARKER).read_text().startswith("written by mascot ")
+
+
+def test_the_input_may_not_be_inside_out(tmp_path):
+    source = tmp_path / "s.toml"
+    source.write_text(SCENARIO)
+    for out in (tmp_path, tmp_path / "."):
+        with pytest.raises(OutputDirError, match="contains the input"):
+            check_output_dir(out, force=True, inputs=[source])
+    assert check_output_dir(tmp_path / "run", force=True, inputs=[source]) == tmp_path / "run"
+    assert listing(tmp_path) == ["s.toml"]  # the writability probe leaves nothing

@@ -1,5 +1,7 @@
 """The CLI imports its writers on a thread while XLA compiles the integration loop."""
 
+import threading
+
 import jax
 import pytest
 
@@ -75,3 +77,54 @@ def test_imports_wait_for_the_second_loop_to_be_traced(imported):
         assert imported == ["json", "json"]
     finally:
         quiet.set()
+
+
+def test_an_error_on_the_thread_other_than_an_import_is_raised_by_join(monkeypatch):
+    def broken(name):
+        raise RuntimeError("broken " + name)
+
+    monkeypatch.setattr(_preload.Preload, "_import", staticmethod(broken))
+    pre = _preload.Preload(("json",))
+    assert pre.thread.daemon
+    with pytest.raises(RuntimeError, match="broken json"):
+        pre.join()
+    pre.join()  # raised once
+
+
+def test_a_compile_ahead_error_reaches_the_caller_without_a_join():
+    def fail():
+        raise ValueError("no loop")
+
+    ahead = _compile.CompileAhead(fail, "stiff", lead=True)
+    ahead.start()  # returns although the thread never reached a compilation
+    assert ahead.daemon
+    threading.Thread.join(ahead, 5.0)  # the thread ends; its error waits for the caller
+    with pytest.raises(ValueError, match="no loop"):
+        ahead.raise_error()
+    ahead.raise_error()  # raised once
+    assert _compile.tracing_done().is_set() and ahead.first not in _compile._waiting
+
+
+def test_a_cancelled_compile_ahead_stops_waiting_and_compiles_nothing():
+    calls = []
+    ahead = _compile.CompileAhead(lambda: calls.append(1), "explicit")  # waits for the caller
+    ahead.start()
+    assert ahead.is_alive()
+    ahead.cancel()  # the caller's run failed before its loop compiled
+    ahead.join(5.0)
+    assert not ahead.is_alive() and calls == []
+    assert _compile.tracing_done().is_set() and ahead.first not in _compile._waiting
+
+
+def test_a_warm_up_drops_its_error_and_never_keeps_the_process():
+    """The signals' warm-up (`reraise=False`): a daemon thread whose error the real call
+    repeats and reports."""
+
+    def fail():
+        raise RuntimeError("warm-up failed")
+
+    warm = _compile.Background("mascot-compile-signals", fail, reraise=False)
+    warm.start()
+    assert warm.daemon
+    warm.join(5.0)
+    assert not warm.is_alive()

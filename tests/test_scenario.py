@@ -424,3 +424,84 @@ def test_check_reports_failed_assumptions_without_raising():
     assert report.exit_code == 1
     with pytest.raises(mascot.ScenarioError, match="run mascot check for all"):
         scenario_from_dict(doc, source="bad.toml")
+
+
+# -- hostile values and limits ----------------------------------------------------------------
+
+
+def test_escape_writes_control_characters_as_escapes():
+    from mascot._keypath import escape
+
+    assert escape("plain text, é and ｘ") == "plain text, é and ｘ"
+    assert escape("a\nb\r\tc") == "a\\nb\\r\\tc"
+    assert escape("\x1b[31mred\x00") == "\\x1b[31mred\\x00"
+    assert escape("x\u2028y\u202ez\ud800") == "x\\u2028y\\u202ez\\ud800"
+    assert escape(escape("a\nb")) == "a\\nb"
+
+
+def test_numbers_are_range_checked_before_any_conversion():
+    huge = 10**400
+    for doc, key in [
+        (small(t1=huge), "t1"),
+        (small(seed=2**63), "seed"),
+        (small(design={**small()["design"], "mu": -huge}), "design.mu[0]"),
+        (small(graph={"n": 3, "edges": [[1, 2], [2, 3], [huge, 1]]}), "graph.edges[2][0]"),
+    ]:
+        message = error_of(doc)
+        assert message.startswith(f"s.toml: {key}: must be at most "), message
+        assert "in magnitude, got " in message
+
+
+def test_a_kind_must_be_a_string():
+    design = small()["design"]
+    for doc, key in [
+        (small(graph={"n": 3, "generator": {"ring": 1}}), "graph.generator"),
+        (small(design={**design, "nussbaum": {"kind": [1]}}), "design.nussbaum.kind"),
+        (small(design={**design, "epsilon": {"kind": {}}}), "design.epsilon.kind"),
+        (small(agents={"kind": [1, 2]}), "agents.kind"),
+    ]:
+        assert error_of(doc).startswith(f"s.toml: {key}: must be a"), error_of(doc)
+
+
+def _order(m: int, **limits) -> dict:
+    doc = small(
+        agents={
+            "phi": [[f"sin(x{k})"] for k in range(1, m + 1)],
+            "gains": [1.0] * m,
+            "theta": [0.5],
+        },
+        design={"c": 5.0, "mu": 0.5, "rho": 1.0, "lambda": [1.0] * m},
+        initial={"x0": [[0.5] + [0.0] * (m - 1)] * 3},
+    )
+    if limits:
+        doc["limits"] = limits
+    return doc
+
+
+def test_the_order_and_the_work_are_bounded_by_limits_the_file_may_raise():
+    from mascot._scenario._limits_table import MAX_ORDER
+
+    m = MAX_ORDER + 1
+    message = error_of(_order(m))
+    assert f"agents: order m = {m} exceeds the limit of {MAX_ORDER}" in message
+    assert f"[limits] max_order = {m}" in message
+    assert resolve_scenario(_order(m, max_order=m), source="s.toml").m == m
+    message = error_of(small(limits={"max_work": 1000}))
+    assert "limits.max_work: the run would take about" in message
+    assert "(33 ODE states x 1000 steps expected" in message
+    assert "raise [limits] max_work" in message
+    doc = small(limits={"max_work": 10**6}, solver={"max_steps": 1000})
+    assert resolve_scenario(doc, source="s.toml").solver.max_steps == 1000
+    message = error_of(small(output={"points": 11}, limits={"max_output_times": 10}))
+    assert "output.points: gives 11 output times" in message and "at most 10 times" in message
+
+
+@pytest.mark.parametrize("name", example_names())
+def test_the_shipped_scenarios_are_far_inside_the_limits(name):
+    from mascot._scenario._limits_table import MAX_ORDER, MAX_WORK, expected_steps
+    from mascot._scenario._output_table import ode_states
+
+    resolved = resolve_scenario(tomllib.loads(example_text(name)), source=name)
+    assert resolved.m < MAX_ORDER
+    states = ode_states(resolved.m, resolved.dims, len(resolved.design.known_gains))
+    assert states * expected_steps(resolved.t1, resolved.solver.max_steps) <= MAX_WORK / 100

@@ -5,6 +5,7 @@ traceback and writes nothing. Files whose only fault is a failing assumption of 
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -78,6 +79,63 @@ CASES = {
     "unknown_kind": ("agents.kind", "unknown agent kind 'pendulum'"),
     "random_without_seed": ("initial.x0", "a random value needs a seed"),
     "output_too_large": ("output.points", "GiB"),
+    # Numbers out of range are refused before any conversion.
+    "huge_int_t1": ("t1", "must be at most 1.798e+308 in magnitude, got an integer of about 401"),
+    "huge_int_seed": ("seed", "must be at most 2**63 - 1 in magnitude"),
+    "huge_int_gain": ("design.c[0]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_edge_end": ("graph.edges[2][1]", "must be at most 2**63 - 1 in magnitude"),
+    "huge_int_negative_edge_end": ("graph.edges[2][1]", "an integer of about 401 digits"),
+    "huge_int_weight": ("graph.edges[2][2]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_n": ("graph.n", "must be at most 2**63 - 1 in magnitude"),
+    "huge_int_points": ("output.points", "must be at most 2**63 - 1 in magnitude"),
+    "huge_int_times": ("output.times[1]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_constant": ("constants.a", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_lambda": ("design.lambda[1]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_root_gamma": ("design.root_gamma", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_x0": ("initial.x0[0][0]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_plant_gain": ("agents.gains[0]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_theta": ("agents.theta[0]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_random_seed": ("graph.seed", "must be at most 2**63 - 1 in magnitude"),
+    "huge_int_centre": ("graph.centre", "must be at most 2**63 - 1 in magnitude"),
+    "huge_int_adjacency": ("graph.adjacency[1][2]", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_override_index": ("agents.override[0].index", "must be at most 2**63 - 1"),
+    "huge_int_epsilon_rate": ("design.epsilon.rate", "must be at most 1.798e+308 in magnitude"),
+    "huge_int_rtol": ("solver.rtol", "must be at most 1.798e+308 in magnitude"),
+    "integer_too_long_for_toml": ("invalid TOML", "an integer of more than 4300 digits (line 2)"),
+    # Derived values are checked to be finite; tolerances to be attainable.
+    "t1_default_grid_overflow": ("output (default", "gives inf output times"),
+    "t1_subnormal": ("t1", "must be >= 1e-09 s, the shortest horizon the integrator resolves"),
+    "x0_uniform_width_overflow": ("initial.x0.uniform", "the width high - low overflows"),
+    "xi0_uniform_width_overflow": ("initial.xi0.uniform", "the width high - low overflows"),
+    "in_degree_overflow": ("graph.edges", "the in-degree d_1 (the sum of the weights agent 1"),
+    "adjacency_in_degree_overflow": ("graph.adjacency", "the in-degree d_1"),
+    "weight_range_in_degree_overflow": ("graph.weight_range", "the in-degree d_1"),
+    "phi_constant_overflow": ("agents.phi[0][0]", "a part without variables evaluates to inf"),
+    "tau_constant_part_overflow": ("agents.tau[0]", "a part without variables evaluates to inf"),
+    "epsilon_expression_overflow": ("design.epsilon", "a part without variables evaluates to"),
+    "max_steps_above_limit": ("solver.max_steps", "must be <= 1000000000"),
+    "rtol_unattainable": ("solver.rtol", "must be >= 2.2e-14 (100 times the float64 epsilon"),
+    "atol_unattainable": ("solver.atol", "must be >= 1e-30"),
+    # A list or table where a kind (a string) is expected.
+    "generator_list": ("graph.generator", "must be a generator name (a string), got array"),
+    "agents_kind_list": ("agents.kind", "must be an agent kind name (a string), got array"),
+    "nussbaum_kind_list": ("design.nussbaum.kind", "must be a kind name (a string), got array"),
+    "epsilon_kind_table": ("design.epsilon.kind", "must be a kind name (a string), got table"),
+    "solver_explicit_list": ("solver.explicit", "is ['DOP853']; one of DOPRI5, DOP853"),
+    "solver_method_list": ("solver.method", "is ['auto']; one of auto"),
+    "solver_jacobian_list": ("solver.jacobian", "is ['autodiff']; one of autodiff"),
+    "solver_coupling_table": ("solver.coupling", "is {'exact': True}; one of auto"),
+    # Identifiers are ASCII; text from the file is shown escaped.
+    "fullwidth_identifier": ("agents.phi[1][0]", "non-ASCII character 'ｘ' (U+FF58)"),
+    "fullwidth_constant_expression": ("constants.a", "non-ASCII character '２' (U+FF12)"),
+    "key_with_newline": ("t2\\nmascot: error: forged", "unknown key"),
+    "parameter_name_with_escape": ("agents.parameters.a\\x1b[31m", "is not a valid name"),
+    "name_with_control_character": ("name", "holds the control character U+001B"),
+    # Bounded work: limits the file may raise in [limits].
+    "order_above_limit": ("agents", "order m = 5 exceeds the limit of 4"),
+    "work_above_limit": ("limits.max_work", "more than the limit of 1e+03; shorten t1"),
+    "limits_unknown_key": ("limits.max_agents", "unknown key; allowed here: max_order"),
+    "limits_wrong_type": ("limits.max_order", "must be an integer, got string 'many'"),
 }
 # Files whose only fault is an assumption of the paper: mascot check reports it (exit 1).
 ASSUMPTION_CASES = {
@@ -97,7 +155,7 @@ SUBPROCESS_CASES = ("broken_toml", "dunder_import", "no_spanning_tree")
 def test_the_catalogue_is_complete():
     files = sorted(p.stem for p in BAD_SCENARIOS.glob("*.toml"))
     assert files == sorted(CASES)
-    assert len(files) >= 30
+    assert len(files) >= 100
     assert set(ASSUMPTION_CASES) <= set(CASES)
 
 
@@ -200,3 +258,56 @@ def test_a_separate_mascot_process_exits_2_without_traceback(tmp_path):
         assert "Traceback" not in stderr and stdout == ""
         assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _special_files(tmp_path):
+    """Inputs that are no regular file, or one too large, made here rather than kept in the
+    repository: (name, path, a fragment of the message)."""
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    large = tmp_path / "large.toml"
+    with open(large, "wb") as file:
+        file.truncate(16 * 1024**2 + 1)
+    cases = [
+        ("fifo", fifo, "not a regular file (a FIFO)"),
+        ("directory", folder, "not a regular file (a directory)"),
+        ("large", large, "an input file may have at most 16777216 (16 MiB)"),
+    ]
+    if os.path.exists("/dev/zero"):
+        cases.append(("device", "/dev/zero", "not a regular file (a character device)"))
+    return cases
+
+
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_special_and_huge_files_are_refused_without_blocking(command, tmp_path, capsys):
+    import threading
+
+    out = tmp_path / "out"
+    for name, path, fragment in _special_files(tmp_path):
+        result = {}
+        argv = [command, path] + (["--out", out] if command == "run" else [])
+
+        def call(argv=argv, result=result):
+            result["code"] = run_cli(argv, capsys)
+
+        worker = threading.Thread(target=call, daemon=True)
+        worker.start()
+        worker.join(timeout=30)
+        if worker.is_alive() and name == "fifo":
+            with open(path, "w"):  # unblock the reader before failing
+                pass
+        assert not worker.is_alive(), f"{command} {name} blocked"
+        code, stdout, stderr = result["code"]
+        lines = stderr.strip().splitlines()
+        assert code == 2, (name, stdout, stderr)
+        assert len(lines) == 1 and lines[0].startswith("mascot: error: "), (name, stderr)
+        assert fragment in lines[0], (name, lines[0])
+        assert stdout == "" and not out.exists()
+
+
+def test_the_loader_refuses_special_files(tmp_path):
+    for _name, path, fragment in _special_files(tmp_path):
+        with pytest.raises(mascot.ScenarioError, match=re.escape(fragment)):
+            load_scenario(path)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._epsilon import EPSILON_KINDS, AbstractEpsilon, ExponentialDecay
 from .._errors import DesignError, MascotError
-from .._keypath import Fail, check_keys, check_number, fail_with, join, show
+from .._keypath import Fail, check_keys, check_kind, check_number, fail_with, join
 from .._nussbaum import NUSSBAUM_KINDS, AbstractNussbaum, SquaredCosine
 from ._layout import StateLayout
 
@@ -54,9 +54,7 @@ def _strategy(value: Any, path: str, kinds: Mapping[str, type], base: type, fail
         value = {"kind": value}
     if not isinstance(value, dict) or "kind" not in value:
         fail(path, f"must be a kind name or a table with kind = one of {', '.join(kinds)}")
-    kind = value["kind"]
-    if kind not in kinds:
-        fail(join(path, "kind"), f"unknown kind {show(kind)}; one of {', '.join(kinds)}")
+    kind = check_kind(value["kind"], join(path, "kind"), fail, tuple(kinds))
     params = {k: v for k, v in value.items() if k != "kind"}
     cls = kinds[kind]
     check_keys(params, ("kind", *cls.__dataclass_fields__), path, fail)

@@ -6,10 +6,15 @@ XLA compiles with the interpreter lock released, so a loop compiles on a thread 
 first loop compiles and runs. Tracing holds the lock, so the two loops are traced one after
 the other, the one with the longer compilation first; the other waits for the start of its
 backend compilation, which JAX reports as a scalar event.
+
+The threads are daemon threads and every event a caller may wait on is set when the call
+ends, whether it returned or raised: an error on a thread reaches the caller (at `join`, or
+as soon as the caller looks with `raise_error`), and never leaves a process waiting.
 """
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from collections.abc import Callable
 
@@ -51,7 +56,7 @@ def loop_compile_started() -> threading.Event:
 
 def forget(started: threading.Event) -> None:
     """Stop setting `started` (an event of `loop_compile_started`)."""
-    if started in _waiting:
+    with contextlib.suppress(ValueError):  # forgotten already
         _waiting.remove(started)
 
 
@@ -64,19 +69,33 @@ class Background(threading.Thread):
     - `fn`, `*args`: the call.
     - `reraise`: whether `join` raises what the call raised (False drops it: a warm-up whose
       real call repeats the work and reports its errors).
+
+    A daemon thread: a process whose main thread ends does not wait for it.
     """
 
     def __init__(self, name: str, fn, *args, reraise: bool = True):
-        super().__init__(name=name)
+        super().__init__(name=name, daemon=True)
         self.fn, self.args, self.reraise, self.error = fn, args, reraise, None
+        self.cancelled = False
 
     def run(self) -> None:
         try:
-            jax.block_until_ready(self.fn(*self.args))
+            if not self.cancelled:
+                jax.block_until_ready(self.fn(*self.args))
         except BaseException as err:  # handed to the caller's thread by join()
             self.error = err
         finally:
             self.finished()
+
+    def cancel(self) -> None:
+        """Skip the call if it has not begun (the caller gave up: its run failed)."""
+        self.cancelled = True
+
+    def raise_error(self) -> None:
+        """Raise what the call raised, if it has raised (and `reraise`), without waiting."""
+        if self.error is not None and self.reraise:
+            err, self.error = self.error, None
+            raise err
 
     def finished(self) -> None:
         """Called on the thread when `fn` has returned or raised."""
@@ -121,8 +140,14 @@ class CompileAhead(Background):
         """The caller's loop is compiled (or was found compiled): trace now if not yet."""
         self.first.set()
 
+    def cancel(self) -> None:
+        """Skip the compilation if it has not begun, and stop waiting for the caller."""
+        super().cancel()
+        self.first.set()
+
     def finished(self) -> None:
         self.first.set()
+        forget(self.first)
         _quiet.set()
 
 

@@ -26,7 +26,8 @@ WRITER_MODULES = (
 class Preload:
     """Import `modules` on a background thread once the integration loop's compilation has
     started, or at `join`, whichever comes first (a loop found in the compilation cache is not
-    compiled). A failed import is left for the real import in the main thread to report.
+    compiled). A failed import (an `ImportError`) is left for the real import in the main
+    thread to report; any other error on the thread ends the imports and is raised by `join`.
 
     **Arguments:**
 
@@ -38,25 +39,33 @@ class Preload:
     def __init__(self, modules: tuple[str, ...] = WRITER_MODULES):
         self.go = loop_compile_started()  # an older JAX reports no compilation: at join()
         self.now = threading.Event()
+        self.error: BaseException | None = None
         self.thread = threading.Thread(
             target=self._load, args=(modules,), name="mascot-preload", daemon=True
         )
         self.thread.start()
 
     def _load(self, modules: tuple[str, ...]) -> None:
-        self.go.wait()
-        quiet = tracing_done()
-        while not (self.now.is_set() or quiet.wait(0.02)):
-            pass
-        for name in modules:
-            try:
-                self._import(name)
-            except Exception:
-                continue
+        try:
+            self.go.wait()
+            quiet = tracing_done()
+            while not (self.now.is_set() or quiet.wait(0.02)):
+                pass
+            for name in modules:
+                try:
+                    self._import(name)
+                except ImportError:
+                    continue
+        except BaseException as err:  # handed to the caller's thread by join()
+            self.error = err
 
     def join(self) -> None:
-        """Start the imports if they have not started, and wait for them."""
+        """Start the imports if they have not started, and wait for them; raises what the
+        thread raised, other than a failed import."""
         self.now.set()
         self.go.set()
         forget(self.go)
         self.thread.join()
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err

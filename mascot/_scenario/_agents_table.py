@@ -52,6 +52,11 @@ def _kinds() -> str:
     return ", ".join(["custom", *AGENT_TEMPLATES, *_BUILDERS])
 
 
+def _is_built(kind: Any) -> bool:
+    """Whether `kind` names an agent kind that Python builds."""
+    return isinstance(kind, str) and kind in _BUILDERS
+
+
 class _Entry:
     """A model entry with the key path every key came from."""
 
@@ -90,6 +95,11 @@ def _expand_kind(ctx, entry: _Entry) -> tuple[str, _Entry]:
             )
         return "custom", entry
     kind = table["kind"]
+    if not isinstance(kind, str):
+        ctx.fail(
+            f"{entry.where}.kind",
+            f"must be an agent kind name (a string), got {_kind(kind)} {_show(kind)}",
+        )
     rest = _Entry({k: v for k, v in table.items() if k != "kind"}, entry.where)
     rest.paths = {k: v for k, v in entry.paths.items() if k != "kind"}
     if kind == "custom":
@@ -122,7 +132,7 @@ def _groups(ctx, a, n) -> list[tuple[_Entry, list[int], str]]:
     groups: list[tuple[_Entry, list[int], str]] = []
     if isinstance(a, dict):
         allowed = ("kind", "count", "override", *MODEL_KEYS)
-        if a.get("kind") not in _BUILDERS:  # a Python builder checks its own keys
+        if not _is_built(a.get("kind")):  # a Python builder checks its own keys
             _unknown(ctx, a, allowed, "agents")
         if "count" in a:
             count = _number(ctx, a["count"], "agents.count", integer=True, minimum=1)
@@ -139,7 +149,7 @@ def _groups(ctx, a, n) -> list[tuple[_Entry, list[int], str]]:
         parsed = []
         for j, o in enumerate(overrides):
             where = f"agents.override[{j}]"
-            if a.get("kind") not in _BUILDERS:
+            if not _is_built(a.get("kind")):
                 _unknown(ctx, o, ("index", *MODEL_KEYS), where)
             if "index" not in o:
                 ctx.fail(f"{where}.index", "missing (required): the agent (1..n) or a list of them")
@@ -165,7 +175,7 @@ def _groups(ctx, a, n) -> list[tuple[_Entry, list[int], str]]:
             where = f"agents[{i}]"
             if not isinstance(entry, dict):
                 ctx.fail(where, f"must be a table, got {_kind(entry)} {_show(entry)}")
-            if entry.get("kind") not in _BUILDERS:
+            if not _is_built(entry.get("kind")):
                 _unknown(ctx, entry, ("kind", *MODEL_KEYS), where)
             kind, expanded = _expand_kind(ctx, _Entry(entry, where))
             groups.append((expanded, [i + 1], kind))

@@ -15,7 +15,16 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .._errors import ScenarioError
-from .._keypath import check_interval, check_keys, check_number, check_pair, join, kind_of, show
+from .._keypath import (
+    check_interval,
+    check_keys,
+    check_number,
+    check_pair,
+    escape,
+    join,
+    kind_of,
+    show,
+)
 from ._expr import compile_expression
 
 _join, _show, _kind = join, show, kind_of
@@ -28,8 +37,9 @@ class _Ctx:
         self.source = source
 
     def fail(self, path: str, message: str) -> NoReturn:
-        """Raises [`mascot.ScenarioError`][] `"{source}: {path}: {message}"`."""
-        raise ScenarioError(f"{self.source}: {path}: {message}")
+        """Raises [`mascot.ScenarioError`][] `"{source}: {path}: {message}"`, every part with
+        its control characters escaped (`mascot._keypath.escape`)."""
+        raise ScenarioError(f"{escape(self.source)}: {escape(path)}: {escape(message)}")
 
 
 def _table(ctx: _Ctx, data: Mapping, key: str, path: str, *, required: bool = False) -> dict:
@@ -58,6 +68,7 @@ def _number(
     integer=False,
     nonzero=False,
     minimum=None,
+    maximum=None,
     constants=None,
 ):
     """A finite number; with `constants` also an expression string of the constants."""
@@ -75,6 +86,7 @@ def _number(
         integer=integer,
         nonzero=nonzero,
         minimum=minimum,
+        maximum=maximum,
         or_expression=constants is not None,
     )
 
@@ -128,4 +140,9 @@ def _draw(ctx, value, path, rng, size, constants) -> Any:
     if "uniform" not in value:
         ctx.fail(path, "a random value is written {uniform = [low, high]}")
     lo, hi = _interval(ctx, value["uniform"], _join(path, "uniform"), constants)
+    if not math.isfinite(hi - lo):
+        ctx.fail(
+            _join(path, "uniform"),
+            "the width high - low overflows float64; give a narrower interval",
+        )
     return _need_rng(ctx, rng, path).uniform(lo, hi, size=size)

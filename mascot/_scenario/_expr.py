@@ -49,6 +49,7 @@ from ._expr_program import (
     NUMPY_FUNCTIONS,
     NUMPY_OPERATORS,
     emit,
+    nonfinite_constant,
     run,
 )
 
@@ -158,6 +159,11 @@ def _compile(
         text.encode()
     except UnicodeEncodeError as err:
         raise ExpressionError("invalid character", text, column=err.start) from None
+    if not text.isascii():
+        column, char = next((k, c) for k, c in enumerate(text) if not c.isascii())
+        problem = f"non-ASCII character {char!r} (U+{ord(char):04X})"
+        allowed = "expressions are ASCII; write names such as x1 in ASCII letters and digits"
+        raise ExpressionError(problem, text, column=column, allowed=allowed)
     checker = Checker(text, body, slots)
     try:
         with warnings.catch_warnings():
@@ -174,7 +180,12 @@ def _compile(
     except (ValueError, OverflowError) as err:  # not expected once null bytes are refused
         raise ExpressionError(f"cannot parse ({err})", text, allowed=ALLOWED) from None
     names = checker.check(root)
-    return Expression(text, variables, parameters, constants, names, emit(root, slots))
+    program = emit(root, slots)
+    value = nonfinite_constant(program)
+    if value is not None:
+        problem = f"a part without variables evaluates to {value!r}"
+        raise ExpressionError(problem, text, allowed="every constant part must be finite")
+    return Expression(text, variables, parameters, constants, names, program)
 
 
 def _names(value: Any, what: str) -> tuple[str, ...]:

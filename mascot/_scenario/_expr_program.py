@@ -135,3 +135,34 @@ def emit(root: ast.AST, slots: Mapping[str, tuple[Any, ...]]) -> tuple[tuple[Any
         else:
             program.append(("call", node.func.id, len(node.args)))
     return tuple(program)
+
+
+def nonfinite_constant(program) -> float | None:
+    """The first non-finite value of a part of `program` that uses no variable or parameter
+    (`9**9**9**9`, `1/0`, `log(0)`), evaluated in float64 NumPy; None if every constant part is
+    finite."""
+    stack: list[Any] = []
+    for kind, *args in program:
+        if kind == "const":
+            stack.append(args[0])
+            continue
+        if kind in ("var", "param"):
+            stack.append(None)
+            continue
+        count = 1 if kind in ("neg", "ipow") else args[1] if kind == "call" else 2
+        operands, stack[-count:] = stack[-count:], []
+        if any(x is None for x in operands):
+            stack.append(None)
+            continue
+        with np.errstate(all="ignore"):
+            if kind == "call":
+                value = NUMPY_FUNCTIONS[args[0]](*operands)
+            elif kind == "ipow":
+                value = _numpy_integer_pow(operands[0], args[0])
+            else:
+                value = NUMPY_OPERATORS[kind](*operands)
+        value = float(value)
+        if not math.isfinite(value):
+            return value
+        stack.append(value)
+    return None

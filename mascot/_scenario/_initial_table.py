@@ -8,6 +8,7 @@ fixed order: `xi0`, then `design.root_gamma`, then `x0`.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,8 @@ def initial_x0(ctx: _Ctx, value, n, m, rng, constants, draws) -> np.ndarray:
         else:
             lo, hi = _interval(ctx, bounds, upath, constants)
             lo, hi = (lo,) * m, (hi,) * m
+        if not all(math.isfinite(h - lo_) for lo_, h in zip(lo, hi, strict=True)):
+            ctx.fail(upath, "the width high - low overflows float64; give a narrower interval")
         x0 = _need_rng(ctx, rng, path).uniform(np.asarray(lo), np.asarray(hi), size=(n, m))
         draws["x0"] = x0.tolist()
         return x0

@@ -24,7 +24,7 @@ import numpy as np
 from .._errors import MascotError, ScenarioError
 from .._graph import Topology
 from .._graph_dict import written_table
-from .._keypath import key_path_of
+from .._keypath import escape, key_path_of
 from .._solver._base import AbstractSolver
 from .._solver._table import solver_from_dict
 from ._agents_table import read_agents
@@ -32,11 +32,16 @@ from ._assumptions import Finding, assumption_1, spanning_tree
 from ._context import _Ctx, _kind, _number, _show, _table, _unknown
 from ._design_table import check_known_steps, read_design
 from ._initial_table import read_initial
+from ._limits_table import check_order, check_work, read_limits
 from ._models import evaluate_constants
 from ._output_table import ode_states, read_output
 from ._resolved import ResolvedScenario
 from ._scenario import Scenario
 from ._toml import TOP_LEVEL, parse_text, read_document
+
+# The shortest horizon accepted (docs/scenario.md): the integrator's first step is at least
+# 1e-10 s and a step below 1e-13 s collapses.
+MIN_T1 = 1e-9
 
 
 def resolve_scenario(data: Mapping[str, Any], *, source: str = "<scenario>") -> ResolvedScenario:
@@ -51,14 +56,17 @@ def resolve_scenario(data: Mapping[str, Any], *, source: str = "<scenario>") -> 
     **Returns:** the `ResolvedScenario`.
     """
     ctx = _Ctx(source)
+    prefix = f"{escape(source)}: "
     try:
-        return _resolve(ctx, data)
+        with np.errstate(all="ignore"):  # every derived value is checked to be finite
+            return _resolve(ctx, data)
     except ScenarioError as err:
-        if str(err).startswith(f"{source}: "):
+        message = escape(str(err))
+        if message == str(err) and message.startswith(prefix):
             raise
-        raise ScenarioError(f"{source}: {err}") from None
+        raise ScenarioError(message if message.startswith(prefix) else prefix + message) from None
     except MascotError as err:
-        raise ScenarioError(f"{source}: {err}") from None
+        raise ScenarioError(prefix + escape(str(err))) from None
 
 
 def _graph(ctx: _Ctx, data, seed) -> tuple[Topology, dict]:
@@ -87,16 +95,28 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     name = data.get("name", Path(source).stem if not source.startswith("<") else "scenario")
     if not isinstance(name, str) or not name.strip():
         ctx.fail("name", f"must be a non-empty string, got {_show(name)}")
+    if not name.isprintable():
+        char = next(c for c in name if not c.isprintable())
+        ctx.fail(
+            "name", f"holds the control character U+{ord(char):04X}; a name is one line of text"
+        )
     description = data.get("description", "")
     if not isinstance(description, str):
         ctx.fail("description", f"must be a string, got {_kind(description)} {_show(description)}")
     if "t1" not in data:
         ctx.fail("t1", "missing (required): the final time in seconds, a number > 0")
     t1 = float(_number(ctx, data["t1"], "t1", positive=True))
+    if t1 < MIN_T1:
+        ctx.fail(
+            "t1",
+            f"must be >= {MIN_T1:g} s, the shortest horizon the integrator resolves (its first "
+            f"step is at least 1e-10 s), got {t1!r}",
+        )
     seed = data.get("seed")
     if seed is not None:
         _number(ctx, seed, "seed", integer=True, minimum=0)
     rng = np.random.default_rng(seed) if seed is not None else None
+    limits = read_limits(ctx, data)
     constants = evaluate_constants(data.get("constants", {}), "constants", {}, ctx.fail)
     failures: list[Finding] = []
     warnings: list[Finding] = []
@@ -104,6 +124,7 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     topology, spec["graph"] = _graph(ctx, data, seed)
     n = topology.n
     models, m, dims = read_agents(ctx, data, n, constants)
+    check_order(ctx, m, limits, "agents")
     design, lam, root_gamma_spec = read_design(ctx, data, m, n, constants, t1, failures)
     check_known_steps(ctx, models, design)
     assumption_1(models, t1, failures, warnings)
@@ -117,8 +138,18 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     spec["initial"]["xi0"] = xi0.tolist()
 
     states = ode_states(m, dims, len(design.known_gains))
-    ts, spec["output"] = read_output(ctx, data, t1, states, n, m)
+    ts, spec["output"] = read_output(
+        ctx,
+        data,
+        t1,
+        states,
+        n,
+        m,
+        max_points=limits.max_output_times,
+        max_bytes=limits.max_output_gib * 1024**3,
+    )
     solver = _solver(ctx, data)
+    check_work(ctx, states, t1, solver.max_steps, limits)
     spec["name"] = name
     spec["solver"] = solver.to_dict()
     return ResolvedScenario(

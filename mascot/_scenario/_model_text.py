@@ -6,12 +6,12 @@ model may choose for its parameters and constants.
 from __future__ import annotations
 
 import keyword
-import math
 import re
 from collections.abc import Callable, Mapping
 from typing import Any, NoReturn
 
 from .._errors import ModelError, ScenarioError
+from .._keypath import check_number
 from ._expr import BUILTIN_CONSTANTS, FUNCTIONS, Expression, compile_expression
 
 _STATE = re.compile(r"x([0-9]+)\Z")
@@ -41,9 +41,7 @@ def text_or_number(value: Any, path: str, fail: Fail, what: str = "expression") 
     if isinstance(value, str):
         return value
     if _is_number(value):
-        if not math.isfinite(value):
-            fail(path, f"must be finite, got {value!r}")
-        return float(value)
+        return float(check_number(value, path, fail))
     fail(path, f"must be an {what} string or a number, got {type(value).__name__} {value!r}")
 
 

@@ -4,6 +4,8 @@ default 20 per second of `t1`, at least 101), within a bound on the memory the r
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._design._layout import StateLayout
@@ -25,8 +27,19 @@ def ode_states(m: int, dims: np.ndarray, known: int) -> int:
     return int(np.dot(sizes, count))
 
 
-def read_output(ctx: _Ctx, data, t1: float, states: int, n: int, m: int) -> tuple[np.ndarray, dict]:
-    """The output grid on `[0, t1]` and the `[output]` table that gives it again."""
+def read_output(
+    ctx: _Ctx,
+    data,
+    t1: float,
+    states: int,
+    n: int,
+    m: int,
+    *,
+    max_points: int = MAX_OUTPUT_POINTS,
+    max_bytes: float = MAX_OUTPUT_BYTES,
+) -> tuple[np.ndarray, dict]:
+    """The output grid on `[0, t1]` and the `[output]` table that gives it again, within
+    `max_points` output times and `max_bytes` of memory (`[limits]` may raise both)."""
     o = _table(ctx, data, "output", "")
     _unknown(ctx, o, ("dt", "points", "times"), "output")
     if len(o) > 1:
@@ -35,13 +48,14 @@ def read_output(ctx: _Ctx, data, t1: float, states: int, n: int, m: int) -> tupl
     per_time = 8 * (states + 10 * n * m)
 
     def check_size(key: str, count: float) -> None:
-        if count > MAX_OUTPUT_POINTS or count * per_time > MAX_OUTPUT_BYTES:
+        if count > max_points or count * per_time > max_bytes:
             size = count * per_time / 1024**3
             ctx.fail(
                 f"output.{key}" if key else "output (default: 20 output times per second of t1)",
                 f"gives {count:.4g} output times x {states} states, about {size:.3g} GiB; at "
-                f"most {MAX_OUTPUT_POINTS} times and {MAX_OUTPUT_BYTES / 1024**3:g} GiB: choose "
-                "a larger dt or fewer points",
+                f"most {max_points} times and {max_bytes / 1024**3:g} GiB: choose "
+                "a larger dt or fewer points (or raise [limits] max_output_times, "
+                "max_output_gib)",
             )
 
     if "dt" in o:
@@ -63,6 +77,7 @@ def read_output(ctx: _Ctx, data, t1: float, states: int, n: int, m: int) -> tupl
             return output_grid(0.0, t1, times), {"times": times}
         except MascotError as err:
             ctx.fail("output.times", str(err))
-    check_size("", max(101, round(20 * t1) + 1))
+    default = 20 * t1 + 1  # inf for a t1 near the float64 limit, refused by the size check
+    check_size("", max(101, round(default) if math.isfinite(default) else default))
     grid = output_grid(0.0, t1, None)
     return grid, {"points": int(grid.size)}

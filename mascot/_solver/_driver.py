@@ -57,27 +57,33 @@ def run_rounds(solver, problem, t0, t1, grid, y0, *, progress=None, compiled=Non
     state = initial_state(problem.layouts, t0, y0, grid, stiff=solver.starts_stiff)
     t_end, per_round = jax.device_put(np.asarray(t1, float)), FIRST_ROUND_STEPS
     other = compile_other_kind(problem, solver, state, t_end)
-    warmed = False
-    going, steps = True, 0  # t0 < t1: the first point is due
-    while going:
-        started = time.perf_counter()
-        kind = None if len(solver.kinds) == 1 else KINDS[int(state.stiff)]
-        if other is not None and kind == other.kind:
-            other.join()
-        limit = np.asarray(steps + per_round, np.int64)
-        state = compiled_advance(problem, solver, state, t_end, limit, kind)
+    try:
+        warmed = False
+        going, steps = True, 0  # t0 < t1: the first point is due
+        while going:
+            started = time.perf_counter()
+            kind = None if len(solver.kinds) == 1 else KINDS[int(state.stiff)]
+            if other is not None and kind == other.kind:
+                other.join()
+            limit = np.asarray(steps + per_round, np.int64)
+            state = compiled_advance(problem, solver, state, t_end, limit, kind)
+            if other is not None:
+                other.go()  # the run's first loop is compiled: the other one traces now
+                other.raise_error()  # its compilation failed: the run ends now
+            if not warmed and (other is None or not other.is_alive()):
+                if compiled is not None:
+                    compiled()
+                warmed = True
+            going, steps = unfinished_on_host(state, t1), int(state.steps)
+            per_round = next_round(per_round, time.perf_counter() - started)
+            if progress is not None:
+                progress(float(state.t), t1)
         if other is not None:
-            other.go()  # the run's first loop is compiled: the other one traces now
-        if not warmed and (other is None or not other.is_alive()):
-            if compiled is not None:
-                compiled()
-            warmed = True
-        going, steps = unfinished_on_host(state, t1), int(state.steps)
-        per_round = next_round(per_round, time.perf_counter() - started)
-        if progress is not None:
-            progress(float(state.t), t1)
-    if other is not None:
-        other.join()
+            other.join()
+    except BaseException:
+        if other is not None:
+            other.cancel()  # not left waiting for a loop that never compiles
+        raise
     return state, {}
 
 

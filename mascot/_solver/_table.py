@@ -6,6 +6,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from .._errors import MascotError
 from .._keypath import check_keys, check_number, fail_with, show
 from ._base import AbstractSolver
@@ -21,6 +23,16 @@ KEYS = ("method", "explicit", "rtol", "atol", "max_steps", *CHOICES, *SHARES)
 # keys that only some methods read
 ONLY = {"explicit": ("auto", "multirate"), **{key: ("multirate",) for key in SHARES}}
 
+
+# The smallest tolerances accepted: a relative tolerance of 100 float64 epsilons (2.2e-14) is
+# the tightest that rounding lets a step meet; below 1e-30 an absolute tolerance asks of a state
+# near zero what no float64 step can deliver. And the most steps a run may be given.
+MIN_TOLERANCE = {"rtol": 100 * float(np.finfo(np.float64).eps), "atol": 1e-30}
+_WHY = {
+    "rtol": "100 times the float64 epsilon; a tighter one cannot be met in float64",
+    "atol": "a smaller one cannot be met in float64 near zero",
+}
+MAX_STEPS = 10**9
 
 _fail = fail_with(MascotError)
 
@@ -65,8 +77,15 @@ def solver_from_dict(table: Mapping[str, Any]) -> AbstractSolver:
     for key in ("rtol", "atol"):
         if key in table:
             kw[key] = float(_number(table[key], key, positive=True))
+            if kw[key] < MIN_TOLERANCE[key]:
+                _fail(
+                    key,
+                    f"must be >= {MIN_TOLERANCE[key]:.2g} ({_WHY[key]}), got {kw[key]!r}",
+                )
     if "max_steps" in table:
-        kw["max_steps"] = _number(table["max_steps"], "max_steps", integer=True, minimum=1)
+        kw["max_steps"] = _number(
+            table["max_steps"], "max_steps", integer=True, minimum=1, maximum=MAX_STEPS
+        )
     for key, alias in CHOICES.items():
         if key in table:
             if table[key] not in choices(alias):
