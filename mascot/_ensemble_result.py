@@ -14,6 +14,8 @@ from ._result import SimulationResult, describe
 if TYPE_CHECKING:  # xarray loads on the first conversion
     import xarray as xr
 
+    from ._scenario._scenario import Scenario
+
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 
 
@@ -105,10 +107,19 @@ class EnsembleResult:
             "failed": failed,
         }
 
-    def to_xarray(self) -> xr.Dataset:
+    def to_xarray(self, *, scenario: Scenario | None = None) -> xr.Dataset:
         """Every member's `SimulationResult.to_xarray` stacked along a `member`
         dimension (1..B), with per-member `complete`, `t_final`, `steps`,
-        `final_spread`, `settling_time`, `peak_abs_u` and `x0`."""
+        `final_spread`, `settling_time`, `peak_abs_u_max` and the draws `x0`, `xi0` and,
+        in case C2, `gamma_root`.
+
+        **Arguments:**
+
+        - `scenario`: the [`mascot.Scenario`][] of the members, when known (names and
+            units, as in [`mascot.SimulationResult.to_xarray`][]).
+
+        **Returns:** the Dataset.
+        """
         import xarray as xr
 
         T = self.ts.size
@@ -123,7 +134,9 @@ class EnsembleResult:
             },
             coords=self.members[0].coords(self.ts),
         )
-        data = data.assign_coords(member=("member", np.arange(1, self.size + 1)))
+        data = data.assign_coords(
+            member=("member", np.arange(1, self.size + 1), {"long_name": "member", "units": "1"})
+        )
         data["spread"] = (("member", "time"), self.spread)
         first = self.members[0]
         per_member = {
@@ -132,12 +145,32 @@ class EnsembleResult:
             "steps": self.steps,
             "final_spread": self.final_spread,
             "settling_time": self.settling_times(),
-            "peak_abs_u": self.peak_abs_u,
+            "peak_abs_u_max": self.peak_abs_u,
         }
         for name, values in per_member.items():
             data[name] = (("member",), values)
         data["x0"] = (("member", "agent", "step"), np.stack([r.x0 for r in self.members]))
-        describe(data)
+        data["xi0"] = (
+            ("member", "agent", "step"),
+            np.stack([np.asarray(r.xi0, dtype=float) for r in self.members]),
+        )
+        if scenario is None:
+            describe(data)
+        else:
+            data.attrs["name"] = scenario.name
+            describe(data, name=scenario.name, spec=scenario.spec, description=scenario.description)
+        for name, text in _MEMBER_DESCRIPTIONS.items():
+            if name in data:
+                data[name].attrs["long_name"] = text
+        data["t_final"].attrs["units"] = "s"
+        data["settling_time"].attrs["units"] = "s"
+        for name in ("final_spread", "x0", "xi0"):
+            for key in ("units", "step_units"):
+                source = {"final_spread": "spread", "x0": "x", "xi0": "xi"}[name]
+                if key in data[source].attrs:
+                    data[name].attrs[key] = data[source].attrs[key]
+        if "units" in data["u"].attrs:
+            data["peak_abs_u_max"].attrs["units"] = data["u"].attrs["units"]
         data.attrs.update(
             {
                 "members": self.size,
@@ -146,9 +179,25 @@ class EnsembleResult:
                 "solver": first.stats["solver"],
                 "rtol": first.stats["rtol"],
                 "atol": first.stats["atol"],
+                "case": first.network.topology.case,
             }
         )
+        if first.root is not None:
+            data.attrs["root"] = first.root
         return data
+
+
+_MEMBER_DESCRIPTIONS = {
+    "complete": "1 where the member reached t1",
+    "t_final": "the time the member reached",
+    "steps": "accepted solver steps of the member",
+    "final_spread": "max_ij |y_i - y_j| at the member's last output time",
+    "settling_time": "when the member's spread stays below 1 % of its initial value",
+    "peak_abs_u_max": "max_i |u_i| over every accepted step of the member",
+    "x0": "the member's initial plant state x_{i,l}(0)",
+    "xi0": "the member's initial reference-generator state xi_{i,l}(0)",
+    "gamma_root": "the root's constant gamma drawn for the member (case C2)",
+}
 
 
 __all__ = ["EnsembleResult"]

@@ -11,6 +11,7 @@ if TYPE_CHECKING:  # matplotlib and xarray load when a figure is drawn
 
 from ._errors import MascotError
 from ._plot import (
+    _base_title,
     _require,
     plot_controls,
     plot_nussbaum,
@@ -38,7 +39,8 @@ def figures_for(
     - `n`, `edges`, `roots`: the communication graph, as in [`mascot.plot_topology`][].
 
     **Returns:** the figures keyed by file stem: `states`, `x1`, `x2` (when `m >= 2`),
-    `spread`, `controls`, `nussbaum` and `topology`.
+    `spread`, `controls`, `nussbaum` and `topology`. Titles, labels and units come from the
+    dataset (its `name`, `title` and `scenario` attributes and its variables' `units`).
     """
     _require(ds, "x", "u", "spread", "k", "nussbaum")
     if ds.sizes["agent"] != n:
@@ -49,7 +51,7 @@ def figures_for(
     figures["spread"] = plot_spread(ds)
     figures["controls"] = plot_controls(ds)
     figures["nussbaum"] = plot_nussbaum(ds)
-    name = ds.attrs.get("name")
+    name = _base_title(ds)
     figures["topology"] = plot_topology(
         n, edges, roots, title=f"{name}: communication graph" if name else None
     )

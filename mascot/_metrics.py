@@ -11,7 +11,7 @@ import numpy as np
 from ._errors import MascotError
 from ._result import SimulationResult
 
-__all__ = ["Metrics", "metrics", "settling_time"]
+__all__ = ["Claim", "Metrics", "claims", "metrics", "settling_time"]
 
 
 def settling_time(ts: np.ndarray, spread: np.ndarray, band: float) -> float | None:
@@ -114,7 +114,8 @@ def metrics(
     - `result`: a [`mascot.SimulationResult`][].
     - `band`: the settling band of `settling_time`; by default `rel_band` times the initial
         spread.
-    - `rel_band`: the default band as a fraction of the initial spread, in `(0, 1)`.
+    - `rel_band`: the default band as a fraction of the initial spread, in `(0, 1)`; used
+        when `band` is `None`.
     - `dataset`: `result.to_xarray()`, when the caller has it already (it is computed
         otherwise).
 
@@ -127,6 +128,8 @@ def metrics(
     if ts.size == 0:
         return _without_trajectory(result, facts)
     initial = float(spread[0])
+    if band is not None and not (0 < float(band) < float("inf")):
+        raise MascotError(f"band must be a positive finite number, got {band!r}")
     band = rel_band * initial if band is None else float(band)
     ds = result.to_xarray() if dataset is None else dataset
     finite = all(bool(np.all(np.isfinite(w))) for w in result.states) and all(
@@ -191,3 +194,81 @@ def _without_trajectory(result: SimulationResult, facts: dict[str, Any]) -> Metr
         final_distance_to_gamma_root=None,
         all_finite=False,
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One claim of Theorem 1 checked against a run's metrics.
+
+    `name` is `"consensus"`, `"boundedness"` or `"gamma"` (case C2 only); `statement` says
+    the claim in words, `measured` the figures it was judged on, and `holds` whether the
+    run shows it.
+    """
+
+    name: str
+    statement: str
+    measured: str
+    holds: bool
+
+
+def _g(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3g}"
+
+
+def claims(summary: dict[str, Any]) -> list[Claim]:
+    """The claims of Theorem 1 judged on one run's metrics (the content of `metrics.json`):
+    consensus of the outputs (objective (ii): the spread ends inside the settling band and
+    stays there), boundedness of every closed-loop signal (objective (i)) and, in case C2,
+    convergence of every output to the root's `gamma`.
+
+    **Arguments:**
+
+    - `summary`: the metrics of one run, as [`mascot.Metrics.to_dict`][] gives them.
+
+    **Returns:** a list of `Claim`, in that order.
+    """
+    band = summary.get("settling_band")
+    final, initial = summary.get("final_spread"), summary.get("initial_spread")
+    settled = summary.get("settling_time")
+    if final is None:
+        consensus = "no output time was reached"
+    else:
+        where = "never" if settled is None else f"at t = {settled:.3g} s"
+        consensus = (
+            f"final spread {_g(final)} (initial {_g(initial)}); enters the settling band "
+            f"{_g(band)} and stays: {where}"
+        )
+    out = [
+        Claim(
+            "consensus",
+            "the outputs reach consensus: max_ij |y_i - y_j| -> 0 (objective (ii))",
+            consensus,
+            final is not None and settled is not None,
+        )
+    ]
+    finite = bool(summary.get("all_finite"))
+    complete = bool(summary.get("complete"))
+    peaks_x = summary.get("peak_abs_x_max_per_step") or []
+    out.append(
+        Claim(
+            "boundedness",
+            "every closed-loop signal stays bounded (objective (i))",
+            f"run complete: {'yes' if complete else 'no'}; all signals finite: "
+            f"{'yes' if finite else 'no'}; peak |u| = {_g(summary.get('peak_abs_u_max'))}; "
+            "peak |x_l| per step = " + ", ".join(_g(v) for v in peaks_x),
+            finite and complete,
+        )
+    )
+    if summary.get("case") == "C2" and summary.get("gamma_root") is not None:
+        gamma = summary["gamma_root"]
+        dist = summary.get("final_distance_to_gamma_root")
+        worst = None if not dist or any(d is None for d in dist) else max(dist)
+        out.append(
+            Claim(
+                "gamma",
+                f"every output converges to the root's gamma = {gamma:.6g} (case C2)",
+                f"max_i |y_i(t_end) - gamma| = {_g(worst)} (settling band {_g(band)})",
+                worst is not None and band is not None and worst < band,
+            )
+        )
+    return out

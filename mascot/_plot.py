@@ -5,7 +5,6 @@ nothing is shown, nothing global is touched and a figure is freed once unreferen
 
 from __future__ import annotations
 
-import math
 import warnings
 from typing import TYPE_CHECKING
 
@@ -17,6 +16,7 @@ if TYPE_CHECKING:  # matplotlib, xarray and networkx load when a figure is drawn
     from matplotlib.figure import Figure
 
 from ._errors import MascotError
+from ._result import paper_title, physics
 
 __all__ = [
     "plot_controls",
@@ -28,17 +28,31 @@ __all__ = [
 ]
 
 _LEGEND_MAX_AGENTS = 10  # above this, per-agent legends are dropped and lines thinned
-_SYMLOG_DECADES = 3.0
+_STEADY_FRACTION = 1 / 3
 _TIME_LABEL = "$t$ (s)"
 
 
-def _figure(nrows: int = 1, ncols: int = 1, *, width: float = 7.0, height: float = 3.6):
+def _figure(
+    nrows: int = 1,
+    ncols: int = 1,
+    *,
+    width: float = 7.0,
+    height: float = 3.6,
+    sharex: bool = True,
+    height_ratios: list[float] | None = None,
+):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
+    axes = fig.subplots(
+        nrows,
+        ncols,
+        squeeze=False,
+        sharex=sharex,
+        gridspec_kw=None if height_ratios is None else {"height_ratios": height_ratios},
+    )
     return fig, axes
 
 
@@ -55,12 +69,71 @@ def _require(ds: xr.Dataset, *names: str) -> None:
         )
 
 
-def _title(ds: xr.Dataset, what: str) -> str:
+def _base_title(ds: xr.Dataset) -> str | None:
+    """The run's name for titles: the paper's ("Example 1, S2") or the scenario's."""
     name = ds.attrs.get("name")
-    title = f"{name}: {what}" if name else what
+    return paper_title(name) or name or None
+
+
+def _title(ds: xr.Dataset, what: str) -> str:
+    base = _base_title(ds)
+    title = f"{base}: {what}" if base else what
     if int(ds.attrs.get("complete", 1)) == 0:
         title += " (incomplete run)"
     return title
+
+
+def _physics(ds: xr.Dataset) -> dict | None:
+    """State labels and units: those the dataset's `x` and `u` carry, else those known from
+    its `name` and `scenario` attributes."""
+    x = ds["x"].attrs if "x" in ds else {}
+    if "step_units" in x or "step_labels" in x:
+        n_steps = ds.sizes.get("step", 0)
+        units = list(np.atleast_1d(x.get("step_units", [x.get("units")] * n_steps)))
+        labels = list(np.atleast_1d(x.get("step_labels", [None] * n_steps)))
+        u = ds["u"].attrs if "u" in ds else {}
+        return {
+            "step_labels": labels,
+            "step_units": units,
+            "input_label": u.get("label"),
+            "input_units": u.get("units"),
+        }
+    phys = physics(ds.attrs.get("name"), ds.attrs.get("scenario"))
+    if phys is not None and ds.sizes.get("step") != len(phys["step_units"]):
+        return None
+    return phys
+
+
+# plain-text symbols of the dataset's labels, as mathtext in the figures
+_MATHTEXT = (("ϑ'_i", r"$\dot\vartheta_i$"), ("ϑ_i", r"$\vartheta_i$"), ("ψ_i", r"$\psi_i$"))
+
+
+def _display(label: str) -> str:
+    for plain, tex in _MATHTEXT:
+        label = label.replace(plain, tex)
+    return label
+
+
+def _with_units(label: str, units: str | None) -> str:
+    return f"{label} ({units})" if units else label
+
+
+def _state_label(ds: xr.Dataset, step: int) -> tuple[str, str]:
+    """`(name, axis label)` of the state `x_{i,step}`: the physical name and units where known,
+    else `$x_{i,l}$` (with the units of `x` where it has one)."""
+    phys = _physics(ds)
+    if phys is not None and phys["step_labels"][step - 1]:
+        name = _display(phys["step_labels"][step - 1])
+        return name, _with_units(name, phys["step_units"][step - 1])
+    name = f"$x_{{i,{step}}}$"
+    return name, _with_units(name, ds["x"].attrs.get("units"))
+
+
+def _input_label(ds: xr.Dataset) -> tuple[str, str]:
+    phys = _physics(ds)
+    name = _display((phys or {}).get("input_label") or "$u_i$")
+    units = ds["u"].attrs.get("units") or (phys or {}).get("input_units")
+    return name, _with_units(name, units)
 
 
 def _line_width(n: int) -> float:
@@ -73,21 +146,119 @@ def _mark_divergence(ax: Axes, ds: xr.Dataset) -> None:
         ax.axvline(float(t), color="0.3", linestyle=":", linewidth=1.0, label="diverged")
 
 
+def _root(ds: xr.Dataset) -> int | None:
+    root = ds.attrs.get("root")
+    return None if root is None else int(root)
+
+
 def _agent_lines(ax: Axes, ds: xr.Dataset, values: xr.DataArray) -> None:
-    """One line per agent of `values` (dims time, agent) against time."""
+    """One line per agent of `values` (dims time, agent) against time; the root's line (case
+    C2) thicker and labelled."""
     t = ds["time"].values
     data = values.transpose("time", "agent").values
     agents = values["agent"].values
+    root = _root(ds)
+    width = _line_width(len(agents))
     for column, agent in enumerate(agents):
-        ax.plot(t, data[:, column], linewidth=_line_width(len(agents)), label=f"agent {agent}")
+        if agent == root:
+            ax.plot(
+                t,
+                data[:, column],
+                linewidth=2.4 * width,
+                label=f"agent {agent} (root)",
+                gid="root",
+                zorder=3,
+            )
+        else:
+            ax.plot(t, data[:, column], linewidth=width, label=f"agent {agent}")
     _mark_divergence(ax, ds)
     ax.grid(True, alpha=0.3)
 
 
 def _agent_legend(fig: Figure, ax: Axes, n: int) -> None:
-    if n <= _LEGEND_MAX_AGENTS:
-        handles, labels = ax.get_legend_handles_labels()
+    handles, labels = ax.get_legend_handles_labels()
+    if n > _LEGEND_MAX_AGENTS:  # no per-agent entries, only the root, gamma and peaks
+        keep = [k for k, lab in enumerate(labels) if not lab.startswith("agent ") or "root" in lab]
+        handles, labels = [handles[k] for k in keep], [labels[k] for k in keep]
+    if handles:
         fig.legend(handles, labels, loc="outside right upper", fontsize="small", frameon=False)
+
+
+# a peak beyond this multiple of the largest value on the grid is written, not drawn
+_PEAK_DRAW_RATIO = 4.0
+
+
+def _grid_max(values: np.ndarray) -> float:
+    finite = np.abs(values[np.isfinite(values)])
+    return float(finite.max()) if finite.size else 0.0
+
+
+def _mark_peak(ax: Axes, values: np.ndarray, peak: float, agent: int, what: str, gid: str):
+    """Annotate the peak `|.|` over every solver step: a text with its value and agent, and
+    dashed lines at +-peak when it lies within reach of the plotted range."""
+    if not np.isfinite(peak):
+        return
+    shown = _grid_max(values)
+    missed = peak > shown * (1 + 1e-3)
+    drawn = peak <= _PEAK_DRAW_RATIO * shown
+    if drawn:
+        for sign in (1, -1):
+            ax.axhline(
+                sign * peak,
+                color="0.35",
+                linestyle="--",
+                linewidth=0.9,
+                label="peak over every step" if sign > 0 else None,
+            )
+    # headroom above the lines for the annotation
+    low, high = ax.get_ylim()
+    ax.set_ylim(low, high + 0.2 * (high - low))
+    if missed:
+        where = "between output times" + ("" if drawn else ", off this scale")
+    else:
+        where = "on the output grid"
+    ax.text(
+        0.99,
+        0.97,
+        f"peak {what} over every step: {peak:.4g} (agent {agent}, {where})",
+        transform=ax.transAxes,
+        ha="right",
+        va="top",
+        fontsize="small",
+        bbox={"boxstyle": "round", "facecolor": "white", "edgecolor": "0.7", "alpha": 0.9},
+        gid=gid,
+        zorder=5,
+    )
+
+
+def _state_panel(ax: Axes, ds: xr.Dataset, step: int) -> None:
+    """`x_{i,step}` of every agent, the root's gamma (step 1, case C2) and the peak over every
+    step."""
+    values = ds["x"].sel(step=step)
+    _agent_lines(ax, ds, values)
+    if step == 1 and "gamma_root" in ds:
+        gamma = float(ds["gamma_root"].values)
+        ax.axhline(
+            gamma,
+            color="black",
+            linestyle="-.",
+            linewidth=1.0,
+            label=f"root's γ = {gamma:.4g}",
+            gid="gamma_root",
+        )
+    if "peak_abs_x" in ds:
+        peaks = ds["peak_abs_x"].sel(step=step)
+        k = int(np.nanargmax(peaks.values)) if np.isfinite(peaks.values).any() else 0
+        name = f"$|x_{{i,{step}}}|$"
+        _mark_peak(
+            ax,
+            values.values,
+            float(peaks.values[k]),
+            int(peaks["agent"].values[k]),
+            name,
+            f"peak_abs_x_{step}",
+        )
+    ax.set_ylabel(_state_label(ds, step)[1])
 
 
 def _check_step(ds: xr.Dataset, step: int) -> None:
@@ -97,7 +268,9 @@ def _check_step(ds: xr.Dataset, step: int) -> None:
 
 
 def plot_states(ds: xr.Dataset, step: int = 1) -> Figure:
-    """`x_{i,step}` of every agent against time, one line per agent.
+    """`x_{i,step}` of every agent against time, one line per agent; the root's line (case C2)
+    thicker, the root's `gamma` as a horizontal line at step 1, and the peak `|x_{i,step}|`
+    over every solver step (`peak_abs_x`) annotated, with dashed lines at +-peak.
 
     **Arguments:**
 
@@ -110,16 +283,18 @@ def plot_states(ds: xr.Dataset, step: int = 1) -> Figure:
     _check_step(ds, step)
     fig, axes = _figure()
     ax = axes[0, 0]
-    _agent_lines(ax, ds, ds["x"].sel(step=step))
+    _state_panel(ax, ds, step)
     ax.set_xlabel(_TIME_LABEL)
-    ax.set_ylabel(f"$x_{{i,{step}}}$")
-    ax.set_title(_title(ds, f"state $x_{{i,{step}}}$ of every agent"))
+    name = _state_label(ds, step)[0]
+    physical = not name.startswith("$")
+    ax.set_title(_title(ds, name if physical else f"state {name} of every agent"))
     _agent_legend(fig, ax, ds.sizes["agent"])
     return fig
 
 
 def plot_states_grid(ds: xr.Dataset) -> Figure:
-    """One panel per step `l`, showing `x_{i,l}` of every agent (the paper's state figures).
+    """One panel per step `l`, showing `x_{i,l}` of every agent (the paper's state figures),
+    marked as in [`mascot.plot_states`][].
 
     **Arguments:**
 
@@ -131,8 +306,7 @@ def plot_states_grid(ds: xr.Dataset) -> Figure:
     steps = [int(s) for s in ds["step"].values]
     fig, axes = _figure(len(steps), 1, height=1.2 + 2.4 * len(steps))
     for ax, step in zip(axes[:, 0], steps, strict=True):
-        _agent_lines(ax, ds, ds["x"].sel(step=step))
-        ax.set_ylabel(f"$x_{{i,{step}}}$")
+        _state_panel(ax, ds, step)
     axes[-1, 0].set_xlabel(_TIME_LABEL)
     fig.suptitle(_title(ds, "states of every agent"))
     _agent_legend(fig, axes[0, 0], ds.sizes["agent"])
@@ -168,32 +342,25 @@ def plot_spread(ds: xr.Dataset) -> Figure:
     _mark_divergence(ax, ds)
     ax.grid(True, which="both", alpha=0.3)
     ax.set_xlabel(_TIME_LABEL)
-    ax.set_ylabel(r"$\max_{i,j} |y_i - y_j|$")
+    ax.set_ylabel(_with_units(r"$\max_{i,j} |y_i - y_j|$", ds["spread"].attrs.get("units")))
     ax.set_title(_title(ds, "consensus spread of the outputs"))
     if len(ax.get_lines()) > 1:
         ax.legend(fontsize="small")
     return fig
 
 
-def _symlog_scale(values: np.ndarray) -> dict[str, float] | None:
-    """`linthresh` and `linscale` of a symlog axis when the nonzero finite |values| span more
-    than ~3 decades (peak over the 10th percentile), else None."""
-    magnitude = np.abs(values[np.isfinite(values)])
-    magnitude = magnitude[magnitude > 0]
-    if magnitude.size == 0:
-        return None
-    top, low = float(magnitude.max()), float(np.percentile(magnitude, 10))
-    if math.log10(top / low) <= _SYMLOG_DECADES:
-        return None
-    # A power of ten keeps the tick labels round; the linear band gets room in proportion to
-    # the decades shown, so that the ticks at 0 and +-linthresh do not collide.
-    threshold = 10.0 ** math.floor(math.log10(max(low, top * 1e-9)))
-    return {"linthresh": threshold, "linscale": max(1.0, math.log10(top / threshold) / 5)}
+def steady_window(t: np.ndarray, fraction: float = _STEADY_FRACTION) -> np.ndarray:
+    """The output times of the last `fraction` of the horizon (a boolean mask of `t`)."""
+    if t.size == 0:
+        return np.zeros(0, dtype=bool)
+    start = t[0] + (1 - fraction) * (t[-1] - t[0])
+    return t >= start
 
 
 def plot_controls(ds: xr.Dataset) -> Figure:
-    """The control `u_i` of every agent against time; a symlog axis when the values span more
-    than three decades.
+    """The control `u_i` of every agent against time on a linear axis, with the peak `|u_i|`
+    over every solver step (`peak_abs_u`) annotated, and a second panel with the last third of
+    the horizon on its own scale (the steady state).
 
     **Arguments:**
 
@@ -202,16 +369,34 @@ def plot_controls(ds: xr.Dataset) -> Figure:
     **Returns:** a new `Figure`.
     """
     _require(ds, "u")
-    fig, axes = _figure()
-    ax = axes[0, 0]
-    _agent_lines(ax, ds, ds["u"])
-    symlog = _symlog_scale(ds["u"].values)
-    if symlog is not None:
-        ax.set_yscale("symlog", **symlog)
-    ax.set_xlabel(_TIME_LABEL)
-    ax.set_ylabel("$u_i$")
-    ax.set_title(_title(ds, "control input of every agent"))
-    _agent_legend(fig, ax, ds.sizes["agent"])
+    fig, axes = _figure(2, 1, height=5.6, sharex=False, height_ratios=[1.4, 1.0])
+    top, bottom = axes[0, 0], axes[1, 0]
+    _agent_lines(top, ds, ds["u"])
+    name, label = _input_label(ds)
+    if "peak_abs_u" in ds:
+        peaks = ds["peak_abs_u"]
+        k = int(np.nanargmax(peaks.values)) if np.isfinite(peaks.values).any() else 0
+        _mark_peak(
+            top,
+            ds["u"].values,
+            float(peaks.values[k]),
+            int(peaks["agent"].values[k]),
+            "$|u_i|$",
+            "peak_abs_u",
+        )
+    top.set_ylabel(label)
+    top.set_xlabel(_TIME_LABEL)
+    top.set_title(_title(ds, name if not name.startswith("$") else "control input of every agent"))
+    t = ds["time"].values
+    window = steady_window(t)
+    late = ds.isel(time=np.flatnonzero(window))
+    _agent_lines(bottom, late, late["u"])
+    if window.any() and t[window][0] < t[-1]:  # a window of one time has no width
+        bottom.set_xlim(float(t[window][0]), float(t[-1]))
+    bottom.set_ylabel(label)
+    bottom.set_xlabel(_TIME_LABEL)
+    bottom.set_title("steady state: the last third of the horizon", fontsize="medium")
+    _agent_legend(fig, top, ds.sizes["agent"])
     return fig
 
 

@@ -4,6 +4,8 @@ accepted step, and the conversion to an xarray Dataset."""
 from __future__ import annotations
 
 import dataclasses
+import datetime
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
@@ -16,6 +18,8 @@ from ._solver._base import DONE, STATUS_TEXT
 
 if TYPE_CHECKING:  # xarray loads on the first conversion
     import xarray as xr
+
+    from ._scenario._scenario import Scenario
 
 
 @eqx.filter_jit
@@ -130,9 +134,10 @@ class SimulationResult:
         return y.max(axis=1) - y.min(axis=1) if y.size else np.zeros(0)
 
     def variables(self, times: int | None = None) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
-        """Every signal of `to_xarray` as `(dims, values)`, on the output times
+        """Every variable of `to_xarray` as `(dims, values)`, on the output times
         reached, or on `times` output times with NaN after the last one reached (an
-        ensemble stacks its members' variables)."""
+        ensemble stacks its members' variables). Variables without a `time` dimension
+        (the graph, the plant data, the peaks over every step) are not padded."""
         n, m, T = self.network.n, self.network.m, self.ts.size
         sigs = signals_on_grid(
             self.closed, jnp.asarray(self.ts), tuple(map(jnp.asarray, self.states))
@@ -156,17 +161,22 @@ class SimulationResult:
             z[:, g.idx] = np.asarray(sg.z)
             alpha[:, g.idx] = np.asarray(sg.alpha)
         k = self._gather(pad_k)
+        x = self.x
+        xi = self._gather(lambda lay, w: w[..., lay.xi])
+        u = alpha[..., m - 1]
         dims3 = ("time", "agent", "step")
         data = {
-            "x": (dims3, self.x),
-            "xi": (dims3, self._gather(lambda lay, w: w[..., lay.xi])),
+            "x": (dims3, x),
+            "xi": (dims3, xi),
             "z": (dims3, z),
             "alpha": (dims3, alpha),
             "k": (dims3, k),
             "nussbaum": (dims3, np.asarray(self.network.design.nussbaum(jnp.asarray(k)))),
             "zeta": (dims3, self._gather(lambda lay, w: w[..., lay.zeta])),
-            "theta_hat": (dims3 + ("theta",), self._gather(theta)),
-            "u": (("time", "agent"), alpha[..., m - 1]),
+            "theta_hat": (dims3 + ("entry",), self._gather(theta)),
+            "u": (("time", "agent"), u),
+            "y": (("time", "agent"), x[..., 0]),
+            "xi_1": (("time", "agent"), xi[..., 0]),
             "spread": (("time",), self.spread),
         }
         if times is not None and times > T:
@@ -174,39 +184,112 @@ class SimulationResult:
                 name: (dims, np.concatenate([v, np.full((times - T,) + v.shape[1:], np.nan)]))
                 for name, (dims, v) in data.items()
             }
+        data.update(self._static_variables(u, x))
+        return data
+
+    def _static_variables(self, u: np.ndarray, x: np.ndarray) -> dict[str, tuple]:
+        """The variables without a time dimension: graph, plant data, `gamma`, peaks."""
+        n, m = self.network.n, self.network.m
+        g = np.stack([np.asarray(a.gains, dtype=float) for a in self.network.agents])
+        theta = np.full((n, self.parameter_size), np.nan)
+        for i, agent in enumerate(self.network.agents):
+            theta[i, : agent.dim] = np.asarray(agent.theta, dtype=float)
+        # the peaks over every accepted step and every output time (as `metrics` reports them)
+        peak_u, peak_x = np.asarray(self.peak_u, float), np.asarray(self.peak_x, float)
+        if u.shape[0]:
+            with np.errstate(invalid="ignore"):
+                peak_u = np.fmax(peak_u, np.nanmax(np.abs(u), axis=0, initial=-np.inf))
+                peak_x = np.fmax(peak_x, np.nanmax(np.abs(x), axis=0, initial=-np.inf))
+        data = {
+            "adjacency": (("agent", "neighbour"), np.asarray(self.network.topology.adjacency)),
+            "g": (("agent", "step"), g.reshape(n, m)),
+            "theta": (("agent", "parameter"), theta),
+            "gamma_i": (("agent",), np.asarray(self.gammas, dtype=float)),
+            "peak_abs_u": (("agent",), peak_u),
+            "peak_abs_x": (("agent", "step"), peak_x),
+        }
+        root = self.root
+        if root is not None:
+            data["gamma_root"] = ((), np.asarray(float(self.gammas[root - 1])))
         return data
 
     @property
+    def root(self) -> int | None:
+        """The root agent (1-based) in case C2, else `None`."""
+        roots = self.network.topology.roots
+        return int(roots[0]) if len(roots) == 1 else None
+
+    @property
     def theta_size(self) -> int:
-        """The length of the `theta` axis: the largest `theta_hat_{i,l}` (at least 1)."""
+        """The length of the `entry` axis of `theta_hat`: the largest `theta_hat_{i,l}` (at
+        least 1)."""
         return max(1, max(g.layout.max_theta_dim for g in self.closed.groups))
 
+    @property
+    def parameter_size(self) -> int:
+        """The length of the `parameter` axis: the largest `dim(theta_i)` (at least 1)."""
+        return max(1, max(a.dim for a in self.network.agents))
+
     def coords(self, ts: np.ndarray | None = None) -> dict[str, tuple]:
-        """The coordinates `time` (`ts`, default this run's), `agent`, `step`,
-        `theta` of `to_xarray`."""
+        """The coordinates `time` (`ts`, default this run's), `agent`, `step`, `entry`
+        (of `theta_hat`), `neighbour` (of `adjacency`) and `parameter` (of `theta`) of
+        `to_xarray`."""
         n, m = self.network.n, self.network.m
+        index = {"units": "1"}
         return {
             "time": ("time", self.ts if ts is None else ts, {"units": "s", "long_name": "time"}),
-            "agent": ("agent", np.arange(1, n + 1)),
-            "step": ("step", np.arange(1, m + 1)),
-            "theta": ("theta", np.arange(1, self.theta_size + 1)),
+            "agent": ("agent", np.arange(1, n + 1), {"long_name": "agent i", **index}),
+            "step": ("step", np.arange(1, m + 1), {"long_name": "step l", **index}),
+            "entry": (
+                "entry",
+                np.arange(1, self.theta_size + 1),
+                {"long_name": "entry of theta_hat_{i,l}", **index},
+            ),
+            "neighbour": (
+                "neighbour",
+                np.arange(1, n + 1),
+                {"long_name": "sending agent j of a_ij", **index},
+            ),
+            "parameter": (
+                "parameter",
+                np.arange(1, self.parameter_size + 1),
+                {"long_name": "entry of theta_i", **index},
+            ),
         }
 
-    def to_xarray(self) -> xr.Dataset:
-        """Every signal on the output grid as an `xarray.Dataset` with coordinates
-        `time`, `agent` (1..n), `step` (1..m) and `theta` (1..q)."""
+    def to_xarray(self, *, scenario: Scenario | None = None) -> xr.Dataset:
+        """Every signal on the output grid, the graph, the plant data and the peaks over every
+        step as an `xarray.Dataset` with coordinates `time`, `agent` (1..n), `step` (1..m),
+        `entry` (1..q), `neighbour` (1..n) and `parameter` (1..p), and CF-1.10 metadata
+        (`long_name` on every variable, `units` where known).
+
+        **Arguments:**
+
+        - `scenario`: the [`mascot.Scenario`][] of the run, when known: its name, its
+            description and the physical units of its agents (`kind = "norrbin_vessel"` and
+            the paper's Example 1: rad, rad/s) go into the attributes.
+
+        **Returns:** the Dataset.
+        """
         import xarray as xr
 
         ds = xr.Dataset(self.variables(), coords=self.coords())
-        describe(ds)
         ds.attrs.update({key: val for key, val in self.stats.items()})
         ds.attrs["complete"] = int(self.complete)
         ds.attrs["message"] = self.message
+        ds.attrs["case"] = self.network.topology.case
+        if self.root is not None:
+            ds.attrs["root"] = self.root
         if self.diverged:
             ds.attrs["diverged_at_time"] = self.diverged["time"]
             if self.diverged["agent"] is not None:
                 ds.attrs["diverged_agent"] = self.diverged["agent"]
                 ds.attrs["diverged_signal"] = self.diverged["signal"]
+        if scenario is None:
+            describe(ds)
+        else:
+            ds.attrs["name"] = scenario.name
+            describe(ds, name=scenario.name, spec=scenario.spec, description=scenario.description)
         return ds
 
 
@@ -220,15 +303,138 @@ DESCRIPTIONS = {
     "zeta": "robust-term estimate zeta_{i,l}",
     "theta_hat": "parameter estimate theta_hat_{i,l}, NaN-padded",
     "u": "control input u_i",
+    "y": "output y_i = x_{i,1}",
+    "xi_1": "reference output xi_{i,1} (eq. (2))",
     "spread": "max_ij |y_i - y_j|",
+    "adjacency": "edge weight a_ij: agent i (row) hears agent j (column)",
+    "g": "high-frequency gain g_{i,l} of the plant (eq. (1))",
+    "theta": "unknown plant parameters theta_i (eq. (1)), NaN-padded",
+    "gamma_i": "gamma_i = lambda_{i,1}/d_i of eq. (2); the root's constant gamma at its index",
+    "gamma_root": "the root's constant gamma, the value every output converges to (case C2)",
+    "peak_abs_u": "max |u_i| over every accepted solver step and every output time",
+    "peak_abs_x": "max |x_{i,l}| over every accepted solver step and every output time",
 }
 
+# variables whose units are those of the plant states, per step
+_STEP_UNITS = ("x", "xi", "z", "peak_abs_x")
+# variables in the units of the output y = x_1
+_OUTPUT_UNITS = ("y", "xi_1", "spread", "gamma_root")
+# variables in the units of the input u
+_INPUT_UNITS = ("u", "peak_abs_u")
+_DIMENSIONLESS = ("adjacency",)
 
-def describe(ds: xr.Dataset) -> None:
-    """Give the signals of `ds` their `long_name` (`DESCRIPTIONS`), in place."""
-    for name, text in DESCRIPTIONS.items():
-        if name in ds:
-            ds[name].attrs["long_name"] = text
+# Example 1 of the paper: the Norrbin course model, x1 = course, x2 = yaw rate, u = rudder angle
+_NORRBIN = {
+    "step_labels": ["course ϑ_i", "yaw rate ϑ'_i"],
+    "step_units": ["rad", "rad/s"],
+    "input_label": "rudder angle ψ_i",
+    "input_units": "rad",
+}
+_PAPER_TITLES = {
+    "example1_s1": "Example 1, S1",
+    "example1_s2": "Example 1, S2",
+    "example2": "Example 2",
+}
+_PAPER_PHYSICS = {"example1_s1": _NORRBIN, "example1_s2": _NORRBIN}
+REFERENCE = (
+    "Wang, Wang, Ding & Ji, Distributed Consensus of Nonlinear Multi-Agent Systems With "
+    "Mismatched Uncertainties and Unknown High-Frequency Gains"
+)
+
+
+def paper_title(name: str | None) -> str | None:
+    """The paper's name of a case (`example1_s2` -> "Example 1, S2"), else `None`."""
+    return _PAPER_TITLES.get(name) if isinstance(name, str) else None
+
+
+def physics(name: str | None, spec: Any = None) -> dict[str, Any] | None:
+    """The state labels and units of a scenario when they are known: the paper's Example 1
+    (keyed by the case name) or a scenario whose every agent is `kind = "norrbin_vessel"`.
+
+    **Arguments:**
+
+    - `name`: the scenario's name.
+    - `spec`: the scenario document (a mapping) or its TOML text.
+
+    **Returns:** `{"step_labels", "step_units", "input_label", "input_units"}`, or `None`.
+    """
+    if isinstance(name, str) and name in _PAPER_PHYSICS:
+        return dict(_PAPER_PHYSICS[name])
+    if isinstance(spec, str):
+        import tomllib
+
+        try:
+            spec = tomllib.loads(spec)
+        except tomllib.TOMLDecodeError:
+            return None
+    if not isinstance(spec, Mapping):
+        return None
+    agents = spec.get("agents")
+    tables = agents if isinstance(agents, list) else [agents]
+    if tables and all(isinstance(t, Mapping) and t.get("kind") == "norrbin_vessel" for t in tables):
+        overrides = [] if isinstance(agents, list) else agents.get("override", [])
+        if all(isinstance(o, Mapping) and "phi" not in o for o in overrides or []):
+            return dict(_NORRBIN)
+    return None
+
+
+def describe(
+    ds: xr.Dataset,
+    *,
+    name: str | None = None,
+    spec: Any = None,
+    description: str | None = None,
+) -> None:
+    """Give `ds` its CF-1.10 metadata, in place: every variable's `long_name`
+    (`DESCRIPTIONS`), `units` where known (`s` for time, `1` for dimensionless, the physical
+    units of `physics(name, spec)`; for a variable over `step` with different units per
+    step, `units` is left out and `step_units` lists them), and the global attributes
+    `Conventions`, `title`, `source`, `history` and `references`.
+
+    **Arguments:**
+
+    - `ds`: a simulation or ensemble Dataset.
+    - `name`, `spec`, `description`: the scenario's name, document and description.
+    """
+    from ._version import __version__
+
+    for var, text in DESCRIPTIONS.items():
+        if var in ds:
+            ds[var].attrs["long_name"] = text
+    for var in _DIMENSIONLESS:
+        if var in ds:
+            ds[var].attrs["units"] = "1"
+    phys = physics(name, spec)
+    if phys is not None and "step" in ds.dims and ds.sizes["step"] == len(phys["step_units"]):
+        step_units = phys["step_units"]
+        for var in _STEP_UNITS:
+            if var in ds:
+                if len(set(step_units)) == 1:
+                    ds[var].attrs["units"] = step_units[0]
+                else:
+                    ds[var].attrs["step_units"] = list(step_units)
+        for var in _OUTPUT_UNITS:
+            if var in ds:
+                ds[var].attrs["units"] = step_units[0]
+        for var in _INPUT_UNITS:
+            if var in ds:
+                ds[var].attrs["units"] = phys["input_units"]
+        ds["x"].attrs["step_labels"] = list(phys["step_labels"])
+        if "u" in ds:
+            ds["u"].attrs["label"] = phys["input_label"]
+    title = paper_title(name) or name
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    ds.attrs.update(
+        {
+            "Conventions": "CF-1.10",
+            "title": title or "mascot simulation",
+            "source": f"mascot {__version__}",
+            "history": f"{stamp}: simulated with mascot {__version__}",
+            "references": REFERENCE,
+        }
+    )
+    if description:
+        ds.attrs["comment"] = description
 
 
 def _locate(closed: ClosedLoop, flat: int) -> dict[str, Any]:

@@ -32,6 +32,9 @@ def reproduced(tmp_path_factory):
             "--cases",
             "example2",
             "example1_s2",
+            "--settling-band",
+            "2%",
+            "--report",
         ]
     )
     assert code == 0
@@ -160,3 +163,19 @@ def test_the_command_exits_with_its_code_and_its_whole_output(tmp_path):
     )
     report = check_scenario(scenario).text
     assert proc.returncode == 0 and proc.stdout == report and len(report) > 200
+
+
+def test_reproduce_report_checks_the_roots_gamma(reproduced):
+    """`--report` on `reproduce`: each case's folder gets its page; in case C2 the page names
+    the root and checks the convergence to its `gamma` with the measured distance."""
+    m = json.loads((reproduced / "example1_s2" / "metrics.json").read_text())
+    assert m["settling_band"] == pytest.approx(0.02 * m["initial_spread"])
+    assert m["settling_band_rule"] == "2% of the initial spread"
+    text = (reproduced / "example1_s2" / "report.html").read_text(encoding="utf-8")
+    assert "C2: one root (agent hears nobody)" in text and "agent 1" in text
+    assert f"converges to the root&#x27;s gamma = {m['gamma_root']:.6g} (case C2)" in text
+    worst = max(m["final_distance_to_gamma_root"])
+    assert f"max_i |y_i(t_end) - gamma| = {worst:.3g}" in text
+    assert text.count("&#10004; pass") + text.count("&#10008; fail") == 3
+    c1 = (reproduced / "example2" / "report.html").read_text(encoding="utf-8")
+    assert "C1: every agent has a neighbour" in c1 and "root&#x27;s gamma" not in c1

@@ -217,3 +217,169 @@ def test_a_run_that_fails_at_t0_still_writes_what_it_knows(tmp_path, capsys):
     assert metrics["complete"] is False and metrics["final_spread"] is None
     assert ds.sizes["time"] == 0 and ds.attrs["complete"] == 0
     assert (out / "scenario.toml").read_text(encoding="utf-8") == ds.attrs["scenario"]
+
+
+# -- run: --t1, --seed, --set, --settling-band, --format ---------------------------------------
+
+
+@pytest.mark.parametrize(
+    "assignment, needle",
+    [
+        ("design.c", "write KEY=VALUE"),  # malformed: no '='
+        ("=3", "write KEY=VALUE"),  # malformed: no key
+        ("design..c=3", "is not a key path"),  # malformed key path
+        ("design.c=", "no value after '='"),  # malformed: no value
+        ("design.c=[1,", "is not a TOML value"),  # malformed value
+        ("design.cc=3", "design.cc: unknown key"),  # unknown key
+        ("nosuch=3", "nosuch: unknown key"),  # unknown top-level key
+        ("design.c=true", "design.c: must be"),  # wrong type
+        ("t1=-1", "t1: must be > 0"),  # out of range, checked like the file
+        ("design.c.x=3", "design.c is not a table, so it has no key 'x'"),  # through a non-table
+        ("t1.x=3", "t1 is not a table"),  # through a non-table at the top level
+    ],
+)
+def test_set_errors_name_the_option(assignment, needle, tmp_path, capsys):
+    out = tmp_path / "out"
+    path = write(tmp_path, QUICK)
+    code, stdout, err = run_cli(["run", path, "--out", out, "--quiet", "--set", assignment], capsys)
+    assert code == 2, err
+    assert err.startswith(f"mascot: error: --set {assignment}: ") and err.count("\n") == 1, err
+    assert needle in err, err
+    assert "Traceback" not in err and stdout == ""
+    assert not out.exists()
+
+
+def test_set_blames_the_assignment_that_breaks_the_file(tmp_path, capsys):
+    # the second assignment makes the document invalid; the first alone is fine
+    path = write(tmp_path, QUICK)
+    argv = ["run", path, "--out", tmp_path / "out", "--set", "design.c=4"]
+    code, _, err = run_cli(argv + ["--set", "design.mu=[0.5, 0.5, 0.5]"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith("mascot: error: --set design.mu=[0.5, 0.5, 0.5]: design.mu"), err
+
+
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["--settling-band", "abc"], "--settling-band"),
+        (["--settling-band", "0"], "--settling-band"),
+        (["--settling-band", "-0.1"], "--settling-band"),
+        (["--settling-band", "inf"], "--settling-band"),
+        (["--settling-band", "0%"], "--settling-band"),
+        (["--settling-band", "150%"], "--settling-band"),
+        (["--settling-band", "x%"], "--settling-band"),
+        (["--format", "jpg"], "--format"),
+        (["--format", "png,,svg"], "--format"),
+        (["--dpi", "0"], "--dpi"),
+        (["--dpi", "many"], "--dpi"),
+    ],
+)
+def test_output_options_are_checked_before_anything_runs(argv, option, tmp_path, capsys):
+    out = tmp_path / "out"
+    code, stdout, err = run_cli(["run", write(tmp_path, QUICK), "--out", out] + argv, capsys)
+    assert code == 2, err
+    assert err.startswith(f"mascot: error: {option}: ") and err.count("\n") == 1, err
+    assert not out.exists() and stdout == ""
+
+
+def _png_size(path):
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def test_run_overrides_band_formats_and_the_warning(tmp_path, capsys):
+    """`--t1`, `--seed` and `--set` reach the run and the written scenario; a run too short
+    to settle warns and says so in the table; `--settling-band` both ways; `--format`."""
+    path = write(tmp_path, QUICK)
+    out = tmp_path / "short"
+    argv = ["run", path, "--out", out, "--quiet", "--t1", "0.5", "--seed", "7"]
+    argv += ["--set", "design.c=4", "--set", "initial.x0.uniform=[[-2.0, 2.0], [-0.5, 0.5]]"]
+    argv += ["--settling-band", "5%", "--format", "png,svg,pdf", "--dpi", "50"]
+    code, stdout, err = run_cli(argv, capsys)
+    assert code == 0, err
+    ds, metrics = mascot.read_results(out)
+    assert metrics["t1"] == 0.5 and metrics["t_final"] == pytest.approx(0.5)
+    assert metrics["seed"] == 7
+    assert ds["time"].values[-1] == pytest.approx(0.5)
+    doc = tomllib.loads((out / "scenario.toml").read_text(encoding="utf-8"))
+    assert doc["t1"] == 0.5 and doc["seed"] == 7 and doc["design"]["c"] in (4, [4, 4])
+    x0 = np.asarray(doc["initial"]["x0"])
+    assert np.all(np.abs(x0[:, 0]) <= 2.0) and np.any(np.abs(x0[:, 0]) > 1.0)
+    # the band: 5 % of the initial spread; never entered in 0.5 s
+    assert metrics["settling_band"] == pytest.approx(0.05 * metrics["initial_spread"])
+    assert metrics["settling_band_rule"] == "5% of the initial spread"
+    assert metrics["settling_time"] is None
+    warnings = [line for line in err.splitlines() if line.startswith("mascot: warning: ")]
+    assert len(warnings) == 1, err
+    assert "never stays within the settling band" in warnings[0] and "--t1" in warnings[0]
+    assert "ok (not" in stdout and "settled)" in stdout
+    lines = err.strip().splitlines()
+    assert lines[-1] == f"results written to {out}/"
+    assert lines[-2].startswith("my_network: ok (not settled); final spread ")
+    # every figure in every format, the PNGs at 50 dpi
+    stems = {p.stem for p in out.glob("*.png")}
+    assert {"x1", "spread", "controls", "topology"} <= stems
+    for stem in stems:
+        for ext in ("svg", "pdf"):
+            assert (out / f"{stem}.{ext}").stat().st_size > 0, (stem, ext)
+    assert (out / "x1.svg").read_text(encoding="utf-8").lstrip().startswith("<?xml")
+    assert (out / "x1.pdf").read_bytes()[:5] == b"%PDF-"
+    # an absolute band that the spread is inside from the start: settled at t0, no warning
+    out2 = tmp_path / "wide"
+    argv = ["run", path, "--out", out2, "--quiet", "--t1", "0.5", "--settling-band", "1e3"]
+    code, stdout, err = run_cli(argv, capsys)
+    assert code == 0, err
+    _, m2 = mascot.read_results(out2)
+    assert m2["settling_band"] == 1e3 and m2["settling_band_rule"] == "absolute: 1000"
+    assert m2["settling_time"] == 0.0
+    assert "warning" not in err and "not settled" not in stdout
+    files = [p for p in out2.iterdir() if p.is_file() and not p.name.startswith(".")]
+    assert {p.suffix for p in files} == {".png", ".nc", ".json", ".toml"}
+    w, h = _png_size(out2 / "x1.png")
+    w50, h50 = _png_size(out / "x1.png")
+    assert w == pytest.approx(w50 * 120 / 50, abs=2) and h == pytest.approx(h50 * 120 / 50, abs=2)
+
+
+# -- check: keys without effect, the gains ----------------------------------------------------
+
+
+def test_check_warns_about_root_gamma_without_a_root(tmp_path, capsys):
+    text = QUICK.replace("[design]\n", "[design]\nroot_gamma = 0.5\n")
+    assert text != QUICK
+    code, out, err = run_cli(["check", write(tmp_path, text)], capsys)
+    assert code == 0, out + err
+    line = next(li for li in out.splitlines() if "[warn]" in li)
+    assert line.startswith("  [warn] no effect: design.root_gamma: root_gamma = 0.5 has no")
+    assert "case C1" in line
+    assert out.strip().splitlines()[-1] == "result: all assumptions hold (1 warning)"
+
+
+def test_check_prints_the_gains_and_their_signs(tmp_path, capsys):
+    code, out, _ = run_cli(["check", write(tmp_path, QUICK)], capsys)
+    assert code == 0
+    lines = out.splitlines()
+    k = lines.index("gains g_{i,l} (sign) per agent and step")
+    assert lines[k + 1].split() == ["agent", "g_1", "g_2"]
+    # a = 1 + 0.1 i (agent 3: 2), b = k0 (-1)^i
+    rows = [li.split() for li in lines[k + 2 : k + 6]]
+    assert [r[0] for r in rows] == ["1", "2", "3", "4"]
+    assert rows[0][1:3] == ["1.1", "(+)"] and rows[2][1:3] == ["2", "(+)"]
+    signs = [r[4] for r in rows]
+    assert signs[0] != signs[1] and signs[0] == signs[2] and signs[1] == signs[3]
+    assert lines[k + 6].split()[0] == "signs"
+
+
+def test_check_shows_the_first_50_agents_gains(tmp_path, capsys):
+    text = QUICK.replace(
+        "n = 4\nedges = [[1, 2], [2, 3], [3, 4], [4, 1]]", 'n = 60\ngenerator = "ring"'
+    )
+    text = text.replace("[[agents.override]]\nindex = 3", "[[agents.override]]\nindex = 3\n")
+    assert text != QUICK
+    code, out, err = run_cli(["check", write(tmp_path, text)], capsys)
+    assert code == 0, out + err
+    lines = out.splitlines()
+    k = lines.index("gains g_{i,l} (sign) per agent and step")
+    assert lines[k + 51].split()[0] == "50"
+    assert lines[k + 52].strip() == "... 10 more agents (60 in all)"
+    assert lines[k + 53].split()[:3] == ["signs", "g_1:", "60"]

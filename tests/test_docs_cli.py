@@ -15,7 +15,11 @@ from mascot._cli._docs import DOCUMENTS
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
-@pytest.mark.parametrize("name", ["scenario", "algorithm", "design"])
+def test_every_document_of_the_repository_is_installed():
+    assert sorted(DOCUMENTS.values()) == sorted(p.name for p in DOCS.glob("*.md"))
+
+
+@pytest.mark.parametrize("name", list(DOCUMENTS))
 def test_docs_prints_the_repository_file(name, capsys):
     assert main(["docs", name]) == 0
     out, err = capsys.readouterr()
@@ -26,7 +30,7 @@ def test_docs_without_a_name_lists_every_document(capsys):
     assert main(["docs"]) == 0
     out = capsys.readouterr().out
     listed = [line.split()[0] for line in out.splitlines()[1:]]
-    assert listed == list(DOCUMENTS) == ["scenario", "algorithm", "design"]
+    assert listed == list(DOCUMENTS)
     for name in DOCUMENTS:  # each with the first heading of its file
         heading = (DOCS / f"{name}.md").read_text(encoding="utf-8").splitlines()[0]
         assert heading.lstrip("#").strip() in out
@@ -36,7 +40,7 @@ def test_unknown_document_is_one_line_and_exit_2(capsys):
     assert main(["docs", "nonsense"]) == 2
     out, err = capsys.readouterr()
     assert out == "" and err.count("\n") == 1
-    assert "'nonsense'" in err and "scenario, algorithm, design" in err
+    assert "'nonsense'" in err and ", ".join(DOCUMENTS) in err
 
 
 def test_the_template_names_the_command():

@@ -229,6 +229,11 @@ def test_dataset_holds_each_members_own_dataset():
         reached = own.sizes["time"]
         for name, var in own.data_vars.items():
             got = ds[name].values[b]
+            assert ds[name].dims == ("member",) + var.dims, name
+            if "time" not in var.dims:  # the graph, the plant data, the peaks: not padded
+                np.testing.assert_array_equal(got, var.values, err_msg=f"{name}, member {b}")
+                assert ds[name].attrs["long_name"] == var.attrs["long_name"]
+                continue
             np.testing.assert_array_equal(got[:reached], var.values, err_msg=f"{name}, member {b}")
             assert np.all(np.isnan(got[reached:])), (name, b)
             assert ds[name].attrs["long_name"] == var.attrs["long_name"]
@@ -310,4 +315,4 @@ def test_cli_ensemble_refuses_a_file_without_random_initial_values(tmp_path, cap
     code, _, err = run_cli(
         ["ensemble", scenario_file(tmp_path), "--members", 0, "--out", out], capsys
     )
-    assert code == 2 and "members must be an integer >= 1" in err
+    assert code == 2 and "--members: must be an integer from 1 to 1,000,000" in err

@@ -79,12 +79,77 @@ def test_plot_spread_log_and_band():
     assert 0.05 in [line.get_ydata()[0] for line in ax.get_lines()]
 
 
-def test_plot_controls_scale():
+def test_plot_controls_linear_with_steady_state_panel():
     ax = plot_controls(make_dataset()).axes[0]
     assert len(lines(ax)) == 5 and ax.get_yscale() == "linear"
     ds = make_dataset()
-    ds["u"][0, 0] = 1e6
-    assert plot_controls(ds).axes[0].get_yscale() == "symlog"
+    ds["u"][0, 0] = 1e6  # a spike does not change the scale
+    top, steady = plot_controls(ds).axes
+    assert top.get_yscale() == "linear" and steady.get_yscale() == "linear"
+    # the second panel: the last third of the horizon, on its own scale
+    t = ds["time"].values
+    assert steady.get_xlim() == pytest.approx((t[t >= 5.0 * 2 / 3][0], 5.0))
+    assert all(line.get_xdata()[0] >= 5.0 * 2 / 3 for line in lines(steady))
+    assert steady.get_ylim()[1] < 10  # the spike at t = 0 is not in it
+
+
+def test_plot_controls_marks_the_peak_over_every_step():
+    ds = make_dataset()
+    ds["peak_abs_u"] = (("agent",), np.array([1.0, 2.0, 3.0, 4.0, 50.0]))
+    ax = plot_controls(ds).axes[0]
+    (text,) = [t for t in ax.texts if t.get_gid() == "peak_abs_u"]
+    assert "50 (agent 5, between output times, off this scale)" in text.get_text()
+    assert not [line for line in ax.get_lines() if line.get_label() == "peak over every step"]
+    ds["peak_abs_u"] = (("agent",), np.array([1.0, 2.0, 3.0, 4.0, 6.0]))  # within reach: drawn
+    ax = plot_controls(ds).axes[0]
+    dashed = sorted(line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == "--")
+    assert dashed == [-6.0, 6.0]
+
+
+def test_states_mark_root_gamma_and_peaks():
+    ds = make_dataset()
+    ds.attrs["root"] = 1
+    ds["gamma_root"] = ((), np.array(0.25))
+    ds["peak_abs_x"] = (("agent", "step"), np.array([[1.5, 0.1]] + [[0.5, 0.1]] * 4))
+    ax = plot_states(ds, step=1).axes[0]
+    (root,) = [line for line in ax.get_lines() if line.get_gid() == "root"]
+    assert root.get_label() == "agent 1 (root)"
+    others = [line for line in ax.get_lines() if line.get_label().startswith("agent ")]
+    assert all(root.get_linewidth() > line.get_linewidth() for line in others if line is not root)
+    (gamma,) = [line for line in ax.get_lines() if line.get_gid() == "gamma_root"]
+    assert gamma.get_ydata()[0] == 0.25 and "γ = 0.25" in gamma.get_label()
+    (peak,) = [t for t in ax.texts if t.get_gid() == "peak_abs_x_1"]
+    assert "1.5 (agent 1, between output times)" in peak.get_text()
+    dashed = sorted(line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == "--")
+    assert dashed == [-1.5, 1.5]
+    ax2 = plot_states(ds, step=2).axes[0]  # gamma only at step 1
+    assert not [line for line in ax2.get_lines() if line.get_gid() == "gamma_root"]
+    grid = plot_states_grid(ds)
+    assert [t.get_gid() for ax in grid.axes for t in ax.texts] == ["peak_abs_x_1", "peak_abs_x_2"]
+
+
+def test_paper_titles_and_units():
+    ds = make_dataset()
+    ds.attrs["name"] = "example1_s2"
+    ax = plot_states(ds, step=1).axes[0]
+    assert ax.get_title() == r"Example 1, S2: course $\vartheta_i$"
+    assert ax.get_ylabel() == r"course $\vartheta_i$ (rad)"
+    assert plot_states(ds, step=2).axes[0].get_ylabel() == r"yaw rate $\dot\vartheta_i$ (rad/s)"
+    assert plot_controls(ds).axes[0].get_ylabel() == r"rudder angle $\psi_i$ (rad)"
+    ds.attrs["name"] = "example2"
+    ax = plot_states(ds, step=2).axes[0]
+    assert ax.get_title() == "Example 2: state $x_{i,2}$ of every agent"
+    assert ax.get_ylabel() == "$x_{i,2}$"
+    # the units a dataset's variables carry win
+    ds["u"].attrs["units"] = "N m"
+    assert plot_controls(ds).axes[0].get_ylabel() == "$u_i$ (N m)"
+    # a scenario file of Norrbin vessels
+    ds.attrs["name"] = "my_ships"
+    ds.attrs["scenario"] = 'name = "my_ships"\n[agents]\nkind = "norrbin_vessel"\n'
+    ax = plot_states(ds, step=1).axes[0]
+    assert ax.get_title() == r"my_ships: course $\vartheta_i$"
+    figs = figures_for(ds, n=5, edges=S1)
+    assert figs["topology"].axes[0].get_title() == "my_ships: communication graph"
 
 
 def test_plot_nussbaum_skips_known_gain_steps():

@@ -9,15 +9,21 @@ from importlib import resources
 from ._common import EXIT_OK
 
 # name -> file in the package's `_docs/` folder (a copy of `docs/<file>`), in reading order
-DOCUMENTS = {"scenario": "scenario.md", "algorithm": "algorithm.md", "design": "design.md"}
+DOCUMENTS = {
+    "scenario": "scenario.md",
+    "outputs": "outputs.md",
+    "sweep": "sweep.md",
+    "algorithm": "algorithm.md",
+    "design": "design.md",
+}
 
 
 def add_parsers(sub) -> None:
     """Add the `docs` command to the subparsers `sub`."""
     d = sub.add_parser(
         "docs",
-        help="print an installed document: the scenario file reference, the algorithm "
-        "as implemented, the design of the engine",
+        help="print an installed document: the scenario file reference, what a run writes, "
+        "sweep files, the algorithm as implemented, the design of the engine",
     )
     d.add_argument(
         "name", nargs="?", metavar="NAME", help=f"one of {', '.join(DOCUMENTS)}; none: list them"

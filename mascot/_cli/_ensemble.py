@@ -6,7 +6,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._common import EXIT_DIVERGED, EXIT_OK, Progress, console
+from ._common import EXIT_DIVERGED, EXIT_OK, Progress, console, members, seed
+from ._run import _output_options, settling_band
 
 
 def add_parsers(sub) -> None:
@@ -16,11 +17,12 @@ def add_parsers(sub) -> None:
         help="simulate many members of a scenario file (its random initial values redrawn)",
     )
     e.add_argument("scenario", help="the scenario TOML file (with random initial values)")
-    e.add_argument("--members", type=int, required=True, help="number of members B")
-    e.add_argument("--seed", type=int, default=0, help="seed of the members' draws (default 0)")
+    e.add_argument("--members", type=members, required=True, help="number of members B")
+    e.add_argument("--seed", type=seed, default=0, help="seed of the members' draws (default 0)")
     e.add_argument("--out", required=True, help="output folder")
     e.add_argument("--force", action="store_true", help="replace existing results")
     e.add_argument("--quiet", action="store_true", help="no progress display")
+    _output_options(e, figures=False)
     e.set_defaults(handler=cmd_ensemble)
 
 
@@ -37,6 +39,25 @@ def _summary_line(summary: dict[str, Any]) -> str:
     )
 
 
+def _settling_quantiles(result, band) -> tuple[dict[str, float | None], int]:
+    """The quantiles over the completed members of the settling time in `band` (over those
+    that settle), and how many settle."""
+    import numpy as np
+
+    from .._ensemble_result import QUANTILES, _quantiles
+    from .._metrics import settling_time
+
+    times = []
+    for r in result.members:
+        if not r.complete or r.ts.size == 0:
+            continue
+        width = band.rel_band * float(r.spread[0]) if band.band is None else band.band
+        st = settling_time(r.ts, r.spread, width)
+        times.append(np.nan if st is None else st)
+    times = np.asarray(times, dtype=float)
+    return _quantiles(times, QUANTILES), int(np.sum(np.isfinite(times)))
+
+
 def cmd_ensemble(args) -> int:
     """`mascot ensemble`: the members' dataset, summary and spread figure into `--out`; exit 3
     when a member did not complete."""
@@ -48,8 +69,9 @@ def cmd_ensemble(args) -> int:
     from .._version import __version__
 
     _xla.use_every_core()  # before anything starts JAX's backends: one worker per core
+    band = settling_band(args.settling_band)
     out = Path(args.out)
-    check_output_dir(out, force=args.force, option="--force")
+    check_output_dir(out, force=args.force, option="--force", inputs=[args.scenario])
     scenario, x0s, xi0s = scenario_members(args.scenario, members=args.members, seed=args.seed)
     text = Path(args.scenario).read_text(encoding="utf-8")
     started = time.perf_counter()
@@ -66,11 +88,13 @@ def cmd_ensemble(args) -> int:
         )
     finally:
         progress.close()
-    ds = result.to_xarray()
+    ds = result.to_xarray(scenario=scenario)
     ds.attrs.update(
         {"scenario": text, "mascot_version": __version__, "name": scenario.name, "seed": args.seed}
     )
     summary = result.summary()
+    summary["settling_time"], summary["settled"] = _settling_quantiles(result, band)
+    summary["settling_band_rule"] = band.rule
     summary.update(
         {
             "name": scenario.name,
@@ -92,6 +116,10 @@ def cmd_ensemble(args) -> int:
         force=args.force,
         complete=True,
     )
+    if args.report:
+        from .._report import write_report
+
+        write_report(out)
     console().print(_summary_line(summary))
     elapsed = time.perf_counter() - started  # the simulation, the dataset and the writing
     console().print(f"results written to {out}/ ({elapsed:.1f} s, writing included)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .._keypath import escape
 from ._common import EXIT_ASSUMPTION, EXIT_OK
 
 
@@ -66,5 +67,6 @@ def cmd_init(args) -> int:
             raise
     except OSError as err:
         raise MascotError(f"{target}: cannot write: {err.strerror}") from None
-    print(f"wrote {target} (from {args.example}); next: mascot check {target}", file=sys.stderr)
+    text = f"wrote {target} (from {args.example}); next: mascot check {target}"
+    print(escape(text), file=sys.stderr)
     return EXIT_OK

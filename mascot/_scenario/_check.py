@@ -29,6 +29,8 @@ __all__ = ["CheckReport", "check_scenario", "check_document"]
 
 _LIST = 12
 _GAMMAS = 50  # gamma_i listed one by one up to this many agents
+_GAIN_ROWS = 50  # agents in the table of gains
+NO_EFFECT = "no effect"
 
 
 def _agents(items, limit: int = _LIST) -> str:
@@ -96,6 +98,8 @@ def check_document(data: Mapping[str, Any], *, source: str = "<scenario>") -> Ch
         f"t1 = {_num(r.t1)} s, {r.ts.size} output times, {r.solver.label}, "
         f"rtol = {r.solver.rtol:g}, atol = {r.solver.atol:g}, max_steps = {r.solver.max_steps}",
     )
+    _gain_lines(r, lines)
+    warnings = list(r.warnings) + _no_effect(r)
     lines.append("assumptions")
     by_label: dict[str, list[Finding]] = {}
     for f in failures:
@@ -112,14 +116,73 @@ def check_document(data: Mapping[str, Any], *, source: str = "<scenario>") -> Ch
             lines.append(f"  [ok]   {label}: {text}")
         for f in found:
             lines.append(f"  [FAIL] {label}: {f.path}: {f.message}")
-    for w in r.warnings:
+    for w in warnings:
         lines.append(f"  [warn] {w.label}: {w.path}: {w.message}")
     if failures:
         names = sorted({f.label for f in failures}, key=list(holds).index)
         lines.append(f"result: {len(failures)} failed: {'; '.join(names)}")
     else:
-        lines.append("result: all assumptions hold")
-    return CheckReport(r, tuple(lines), tuple(failures), tuple(r.warnings))
+        noted = f" ({len(warnings)} warning{'s' if len(warnings) > 1 else ''})" if warnings else ""
+        lines.append(f"result: all assumptions hold{noted}")
+    return CheckReport(r, tuple(lines), tuple(failures), tuple(warnings))
+
+
+def _gains(r: ResolvedScenario) -> np.ndarray:
+    """`g_{i,l}`, shape `(n, m)`, in agent order."""
+    g = np.full((r.n, r.m), np.nan)
+    for item in r.models:
+        if isinstance(item, ResolvedModels):
+            g[np.asarray(item.indices) - 1] = np.asarray(item.gains, dtype=float)
+        else:
+            index, agent = item
+            g[index - 1] = np.asarray(agent.gains, dtype=float)
+    return g
+
+
+def _sign(x: float) -> str:
+    return "+" if x > 0 else ("-" if x < 0 else "0")
+
+
+def _gain_lines(r: ResolvedScenario, lines: list[str]) -> None:
+    """The table of the high-frequency gains `g_{i,l}` with their signs (Assumption 1 lets
+    each sign be unknown to the controller; the Nussbaum gains of eq. (6) find it)."""
+    g = _gains(r)
+    lines.append("gains g_{i,l} (sign) per agent and step")
+    cells = [[f"{_num(v)} ({_sign(v)})" for v in row] for row in g[:_GAIN_ROWS]]
+    width = max([len(c) for row in cells for c in row] + [8])
+    head = "".join(f"  {f'g_{l + 1}':<{width}}" for l in range(r.m))
+    lines.append(f"  {'agent':>6}{head}".rstrip())
+    for i, row in enumerate(cells, start=1):
+        lines.append((f"  {i:>6}" + "".join(f"  {c:<{width}}" for c in row)).rstrip())
+    if r.n > _GAIN_ROWS:
+        lines.append(f"  ... {r.n - _GAIN_ROWS} more agents ({r.n} in all)")
+    counts = []
+    for l in range(r.m):
+        col = g[:, l]
+        counts.append(f"g_{l + 1}: {int(np.sum(col > 0))} +, {int(np.sum(col < 0))} -")
+    lines.append(f"  {'signs':>6}  " + "; ".join(counts))
+
+
+def _no_effect(r: ResolvedScenario) -> list[Finding]:
+    """Keys that are valid but change nothing: `design.root_gamma` on a graph without a
+    single root."""
+    if r.root_gamma is None or len(r.topology.roots) == 1:
+        return []
+    roots = r.topology.roots
+    why = (
+        "the graph has no root (case C1): every agent hears a neighbour, so no agent holds "
+        "xi_1 = gamma"
+        if not roots
+        else f"the graph has {len(roots)} roots, so none holds xi_1 = gamma"
+    )
+    return [
+        Finding(
+            NO_EFFECT,
+            "design.root_gamma",
+            f"root_gamma = {_num(r.root_gamma)} has no effect: {why}; remove it, or give the "
+            "graph one agent that hears nobody (case C2)",
+        )
+    ]
 
 
 def _models_text(r: ResolvedScenario) -> str:
