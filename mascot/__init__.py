@@ -28,6 +28,7 @@ The public names, in data-flow order:
     `scenario_from_dict`, `scenario_from_text`, `check_scenario`, `CheckReport`,
     `scenario_members`, `ExpressionRegressor`, `ExpressionDisturbance`, `ExpressionEpsilon`,
     `expression_agent`, `register_agent_kind`, `register_agent_template`;
+- sweeps over scenario keys on Dask distributed (docs/sweep.md): `sweep`;
 - the paper's cases: `PAPER_CASES`, `paper_scenario`, `paper_case_spec`;
 - errors: `MascotError` and its subclasses `TopologyError`, `ModelError`, `DesignError`,
     `ScenarioError`, `DivergenceError`;
@@ -105,4 +106,5 @@ from ._solver._base import AbstractSolver as AbstractSolver
 from ._solver._multirate import Multirate as Multirate
 from ._solver._rosenbrock import RosenbrockW as RosenbrockW
 from ._solver._switch import AutoSwitch as AutoSwitch
+from ._sweep import sweep as sweep
 from ._version import __version__ as __version__
