@@ -4,8 +4,9 @@ The page holds the claims of Theorem 1 checked against the run (consensus, bound
 case C2, convergence to the root's `gamma`, each with its measured figure), the communication
 graph with its root and case, the paper's assumptions checked on the resolved scenario, the
 metrics, the solver's statistics, every figure (embedded as data URIs), the variables of
-`trajectory.nc` and the resolved scenario text. It loads nothing: no scripts, fonts or files
-beside it.
+`trajectory.nc` and the resolved scenario text. For a sweep's folder (`mascot sweep`) it holds
+the runs completed, the axes, the best points by each kept metric, the failed points with
+their reasons and the sweep's figures. It loads nothing: no scripts, fonts or files beside it.
 """
 
 from __future__ import annotations
@@ -288,10 +289,12 @@ def report_html(folder: str | os.PathLike[str]) -> str:
     """
     folder = Path(folder)
     mpath = folder / "metrics.json"
+    if not mpath.is_file() and (folder / "sweep.json").is_file():
+        return _sweep_report(folder)
     if not mpath.is_file():
         raise MascotError(
-            f"{folder}: is not a results folder (no metrics.json); give a folder written by "
-            "mascot run, reproduce or ensemble"
+            f"{folder}: is not a results folder (no metrics.json or sweep.json); give a folder "
+            "written by mascot run, reproduce, ensemble or sweep"
         )
     try:
         metrics = json.loads(mpath.read_text(encoding="utf-8"))
@@ -336,6 +339,60 @@ def report_html(folder: str | os.PathLike[str]) -> str:
     return "".join(parts)
 
 
+def _sweep_report(folder: Path) -> str:
+    """The text of `report.html` for the sweep folder `folder` (see `report_html`)."""
+    try:
+        info = json.loads((folder / "sweep.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise MascotError(f"{folder / 'sweep.json'}: cannot read: {err}") from None
+    if not isinstance(info, dict):
+        raise MascotError(f"{folder / 'sweep.json'}: is not a table")
+    name = info.get("name", folder.name)
+    runs, done = info.get("runs", 0), info.get("runs_complete", 0)
+    sub = f"sweep of {info.get('points')} points x {info.get('members')} members ({runs} runs)"
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>",
+        f"<title>{_e(name)}: mascot sweep report</title><style>{_CSS}</style></head><body>",
+        f"<h1>{_e(name)}</h1><p class='sub'>{_e(sub)}; mascot "
+        f"{_e(info.get('mascot_version', ''))}</p>",
+        "<h2 id='runs'>Runs</h2><table><tr><th>quantity</th><th>value</th><th>outcome</th></tr>",
+        f"<tr><td>runs completed</td><td class='num'>{_e(done)} of {_e(runs)}</td>"
+        f"<td>{_mark(done == runs)}</td></tr>",
+        f"<tr><td>points failed</td><td class='num'>{_e(info.get('points_failed'))}</td>"
+        f"<td>{_mark(not info.get('points_failed'))}</td></tr></table>",
+    ]
+    axes = info.get("axes") or {}
+    parts.append("<h2 id='axes'>Axes</h2>")
+    parts.append(_table([(str(k), _short(v)) for k, v in axes.items()], ("key", "values")))
+    nc = folder / "sweep.nc"
+    if nc.is_file() and info.get("kind") != "latin_hypercube":
+        import xarray as xr
+
+        from ._sweep._plot import best_points
+
+        with xr.open_dataset(nc) as ds:
+            rows = []
+            for metric in info.get("metrics", []):
+                for b in best_points(ds.load(), metric, 3):
+                    where = ", ".join(f"{k} = {_g(v)}" for k, v in b["values"].items())
+                    rows.append((metric, f"{where}: {_g(b[metric])} (success "
+                                 f"{b['success_rate']:.0%})"))  # fmt: skip
+        parts.append("<h2 id='best'>Best points (smallest median over the members)</h2>")
+        parts.append(_table(rows, ("metric", "point")))
+    if info.get("failed"):
+        rows = [(_short(f.get("values", f.get("point"))), _short(f.get("reason", f)))
+                for f in info["failed"]]  # fmt: skip
+        parts.append("<h2 id='failed'>Failed points</h2>" + _table(rows, ("point", "reason")))
+    figures = _figures(folder)
+    if figures:
+        parts.append("<h2 id='figures'>Figures</h2>")
+        parts.extend(_figure(stem, uri) for stem, uri in figures.items())
+    parts.append(f"<h2 id='sweep'>sweep.json</h2><pre>{_e(json.dumps(info, indent=2))}</pre>")
+    parts.append("</body></html>\n")
+    return "".join(parts)
+
+
 def write_report(folder: str | os.PathLike[str]) -> Path:
     """Write `report.html` into the results folder `folder`, atomically (a temporary file
     beside it, renamed into place).
@@ -354,7 +411,10 @@ def write_report(folder: str | os.PathLike[str]) -> Path:
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as f:
                 f.write(text)
-            shutil.copymode(folder / "metrics.json", tmp)  # the folder's other files' mode
+            for written in ("metrics.json", "sweep.json"):  # the folder's other files' mode
+                if (folder / written).is_file():
+                    shutil.copymode(folder / written, tmp)
+                    break
             os.replace(tmp, target)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

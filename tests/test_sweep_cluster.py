@@ -124,8 +124,11 @@ def test_cli_on_a_running_scheduler(client, tmp_path, capsys):
     path, out = _write(tmp_path, GRID), tmp_path / "cli"
     address = client.scheduler.address
     argv = ["sweep", path, "--out", out, "--scheduler", address, "--best", "final_spread"]
-    code, _, err = run_cli(argv, capsys)
+    code, _, err = run_cli([*argv, "--report"], capsys)
     assert code == 0, err
+    page = (out / "report.html").read_text()
+    assert "8 of 8" in page and "design.c" in page and "final_spread" in page
+    assert "data:image/png;base64," in page and "http" not in page.replace("http-equiv", "")
     assert "dashboard: " in err
     assert "points 4/4 done, 0 failed" in err
     assert "8 of 8 runs completed" in err

@@ -16,7 +16,7 @@ def add_parsers(sub) -> None:
         help="write report.html into a results folder: claims checked, figures, metrics, "
         "assumptions and the scenario, in one page that loads nothing else",
     )
-    r.add_argument("folder", help="a folder written by mascot run, reproduce or ensemble")
+    r.add_argument("folder", help="a folder written by mascot run, reproduce, ensemble or sweep")
     r.set_defaults(handler=cmd_report)
 
 

@@ -27,6 +27,7 @@ def add_parsers(sub) -> None:
     s.add_argument("--force", action="store_true", help="start again in a folder of another sweep")
     s.add_argument("--best", metavar="METRIC", help="print the best points by this kept metric")
     s.add_argument("--quiet", action="store_true", help="no progress display")
+    s.add_argument("--report", action="store_true", help="also write a self-contained report.html")
     s.set_defaults(handler=cmd_sweep)
 
 
@@ -85,6 +86,10 @@ def cmd_sweep(args) -> int:
         say(f"figure: {path}")
     if args.best is not None:
         say(_best_line(best_points(ds, args.best, 3), args.best))
+    if args.report:
+        from .._report import write_report
+
+        say(f"report: {write_report(out)}")
     return EXIT_OK if complete == runs else EXIT_DIVERGED
 
 
