@@ -505,3 +505,19 @@ def test_the_shipped_scenarios_are_far_inside_the_limits(name):
     assert resolved.m < MAX_ORDER
     states = ode_states(resolved.m, resolved.dims, len(resolved.design.known_gains))
     assert states * expected_steps(resolved.t1, resolved.solver.max_steps) <= MAX_WORK / 100
+
+
+def test_an_ensemble_counts_its_members_in_the_work(tmp_path):
+    from mascot._scenario._members import scenario_members
+
+    doc = small(limits={"max_work": 200_000})
+    doc["seed"] = 1
+    doc["initial"] = {"x0": {"uniform": [-1.0, 1.0]}}
+    path = tmp_path / "e.toml"
+    path.write_text(mascot._scenario._toml.spec_to_toml(doc))
+    _, x0s, _ = scenario_members(path, members=6, seed=0)  # 33 states x 1000 steps x 6
+    assert x0s.shape == (6, 3, 2)
+    with pytest.raises(mascot.ScenarioError) as err:
+        scenario_members(path, members=7, seed=0)
+    message = str(err.value)
+    assert "limits.max_work" in message and "x 7 members" in message

@@ -71,16 +71,20 @@ def expected_steps(t1: float, max_steps: int) -> int:
     return int(min(max_steps, math.ceil(STEPS_PER_SECOND * t1)))
 
 
-def check_work(ctx: _Ctx, states: int, t1: float, max_steps: int, limits: Limits) -> None:
-    """Fails when the ODE states times the steps expected (`expected_steps`) exceed
-    `limits.max_work`."""
+def check_work(
+    ctx: _Ctx, states: int, t1: float, max_steps: int, limits: Limits, *, members: int = 1
+) -> None:
+    """Fails when the ODE states times the steps expected (`expected_steps`), times the
+    `members` of an ensemble, exceed `limits.max_work`."""
     steps = expected_steps(t1, max_steps)
-    work = states * steps
+    work = states * steps * members
+    runs = f" x {members} members" if members > 1 else ""
     if work > limits.max_work:
         ctx.fail(
             "limits.max_work",
             f"the run would take about {work:.3g} state-steps ({states} ODE states x {steps} "
-            f"steps expected, {STEPS_PER_SECOND} per simulated second up to solver.max_steps), "
+            f"steps expected, {STEPS_PER_SECOND} per simulated second up to solver.max_steps"
+            f"{runs}), "
             f"more than the limit of {limits.max_work:.3g}; shorten t1, use fewer agents, or "
             "raise [limits] max_work",
         )

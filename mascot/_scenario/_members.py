@@ -11,8 +11,10 @@ import numpy as np
 from .._errors import ScenarioError
 from ._context import _Ctx, _draw
 from ._initial_table import initial_x0
+from ._limits_table import check_work, read_limits
 from ._load import scenario_from_dict
 from ._models import evaluate_constants
+from ._output_table import ode_states
 from ._scenario import Scenario
 from ._toml import read_document
 
@@ -51,6 +53,10 @@ def scenario_members(
             "initial values from x0 = {uniform = [low, high]} (or a random xi0)",
         )
     n, m = scenario.network.n, scenario.network.m
+    dims = np.asarray([agent.dim for agent in scenario.network.agents])
+    states = ode_states(m, dims, len(scenario.network.design.known_gains))
+    limits = read_limits(ctx, data)
+    check_work(ctx, states, scenario.t1, scenario.solver.max_steps, limits, members=members)
     constants = evaluate_constants(data.get("constants", {}), "constants", {}, ctx.fail)
     x0s = np.empty((members, n, m))
     xi0s = np.empty((members, n, m))
