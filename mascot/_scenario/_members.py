@@ -52,19 +52,40 @@ def scenario_members(
             "is fixed, so every member would be the same run; an ensemble draws its members' "
             "initial values from x0 = {uniform = [low, high]} (or a random xi0)",
         )
-    n, m = scenario.network.n, scenario.network.m
+    m = scenario.network.m
     dims = np.asarray([agent.dim for agent in scenario.network.agents])
     states = ode_states(m, dims, len(scenario.network.design.known_gains))
     limits = read_limits(ctx, data)
     check_work(ctx, states, scenario.t1, scenario.solver.max_steps, limits, members=members)
+    x0s, xi0s = draw_initial_values(
+        data, scenario, [member_rng(seed, b + 1) for b in range(members)], source=source
+    )
+    return scenario, x0s, xi0s
+
+
+def draw_initial_values(
+    data: dict[str, Any], scenario: Scenario, rngs: list[np.random.Generator], *, source: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """`(x0s, xi0s)`, each `(len(rngs), n, m)`: run `b` draws every random initial value of
+    the scenario document `data` (`initial.x0`, `initial.xi0`) from `rngs[b]`; what is not
+    random is `scenario`'s own.
+
+    **Arguments:**
+
+    - `data`: the scenario document; `scenario`: the scenario built from it.
+    - `rngs`: one random stream per run.
+    - `source`: the name in front of error messages.
+    """
+    ctx = _Ctx(source)
+    init: dict[str, Any] = data["initial"]
+    xi_spec = init.get("xi0", "x0")
+    n, m = scenario.network.n, scenario.network.m
     constants = evaluate_constants(data.get("constants", {}), "constants", {}, ctx.fail)
-    x0s = np.empty((members, n, m))
-    xi0s = np.empty((members, n, m))
-    for b in range(members):
-        rng = member_rng(seed, b + 1)
-        draws: dict[str, Any] = {}
+    x0s = np.empty((len(rngs), n, m))
+    xi0s = np.empty((len(rngs), n, m))
+    for b, rng in enumerate(rngs):
         xi1 = _draw(ctx, xi_spec, "initial.xi0", rng, n, constants)
-        x0s[b] = initial_x0(ctx, init["x0"], n, m, rng, constants, draws)
+        x0s[b] = initial_x0(ctx, init["x0"], n, m, rng, constants, {})
         if xi1 is not None:
             xi0s[b] = 0.0
             xi0s[b, :, 0] = xi1
@@ -72,7 +93,7 @@ def scenario_members(
             xi0s[b] = x0s[b]
         else:
             xi0s[b] = scenario.xi0
-    return scenario, x0s, xi0s
+    return x0s, xi0s
 
 
-__all__ = ["scenario_members", "member_rng"]
+__all__ = ["draw_initial_values", "member_rng", "scenario_members"]

@@ -19,31 +19,10 @@ def draw_members(document: dict[str, Any], scenario, *, seed: int, point: int, m
     """`(x0s, xi0s)`, each `(members, n, m)`: member `b` of point `point` draws every random
     initial value of `document` (`initial.x0`, `initial.xi0`) from
     `member_rng(seed, point, b)`, as `mascot.scenario_members` draws an ensemble's members."""
-    import numpy as np
+    from .._scenario._members import draw_initial_values
 
-    from .._scenario._context import _Ctx, _draw
-    from .._scenario._initial_table import initial_x0
-    from .._scenario._models import evaluate_constants
-
-    ctx = _Ctx(f"point {point}")
-    init = document["initial"]
-    xi_spec = init.get("xi0", "x0")
-    n, m = scenario.network.n, scenario.network.m
-    constants = evaluate_constants(document.get("constants", {}), "constants", {}, ctx.fail)
-    x0s = np.empty((members, n, m))
-    xi0s = np.empty((members, n, m))
-    for b in range(members):
-        rng = member_rng(seed, point, b + 1)
-        xi1 = _draw(ctx, xi_spec, "initial.xi0", rng, n, constants)
-        x0s[b] = initial_x0(ctx, init["x0"], n, m, rng, constants, {})
-        if xi1 is not None:
-            xi0s[b] = 0.0
-            xi0s[b, :, 0] = xi1
-        elif xi_spec == "x0":
-            xi0s[b] = x0s[b]
-        else:
-            xi0s[b] = scenario.xi0
-    return x0s, xi0s
+    rngs = [member_rng(seed, point, b + 1) for b in range(members)]
+    return draw_initial_values(document, scenario, rngs, source=f"point {point}")
 
 
 def _value(x) -> float | None:
