@@ -17,18 +17,17 @@ complete.
 from __future__ import annotations
 
 import csv
-import io
 import json
 import os
 import re
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._errors import MascotError
+from ._io import write_file
 
 if TYPE_CHECKING:  # xarray loads when a folder is exported
     import xarray as xr
@@ -41,22 +40,6 @@ INDEX = "variables.csv"
 # dimensions that become rows (in this order) and the one that becomes columns
 _ROW_DIMS = ("member", "time")
 _MATLAB_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,62}")
-
-
-def _atomic_write(path: Path, write: Callable[[io.IOBase], None], *, binary: bool) -> None:
-    """Write `path` through a temporary file in its folder, then replace it."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        mode = "wb" if binary else "w"
-        kwargs = {} if binary else {"encoding": "utf-8", "newline": ""}
-        with os.fdopen(fd, mode, **kwargs) as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _matlab_name(name: str) -> str:
@@ -184,7 +167,7 @@ def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
         writer.writerow(header)
         writer.writerows(rows)
 
-    _atomic_write(path, write, binary=False)
+    write_file(path, write, binary=False)
 
 
 def export_results(
@@ -229,7 +212,7 @@ def export_results(
         content = mat_content(ds, metrics)
         target.mkdir(parents=True, exist_ok=True)
         path = target / f"{_matlab_name(stem)}.mat"
-        _atomic_write(
+        write_file(
             path,
             lambda handle: savemat(handle, content, long_field_names=True, do_compression=True),
             binary=True,

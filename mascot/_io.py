@@ -22,7 +22,7 @@ import re
 import secrets
 import shutil
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # xarray and matplotlib load when results are written or read
 
 from ._errors import MascotError
 
-__all__ = ["OutputDirError", "check_output_dir", "read_results", "write_results"]
+__all__ = ["OutputDirError", "check_output_dir", "read_results", "write_file", "write_results"]
 
 TRAJECTORY = "trajectory.nc"
 METRICS = "metrics.json"
@@ -431,3 +431,46 @@ def read_results(out: str | os.PathLike[str]) -> tuple[xr.Dataset, dict[str, Any
     dataset = xr.load_dataset(path / TRAJECTORY, engine="netcdf4", decode_timedelta=False)
     metrics = json.loads((path / METRICS).read_text(encoding="utf-8"))
     return dataset, metrics
+
+
+def write_file(
+    path: str | os.PathLike[str],
+    content: str | bytes | Callable[[Any], None],
+    *,
+    binary: bool | None = None,
+    mode_like: str | os.PathLike[str] | None = None,
+) -> Path:
+    """Write one file atomically: into a temporary file beside it, flushed to disk, then
+    renamed over `path`, so that a reader sees the old file or the new one, never half.
+
+    **Arguments:**
+
+    - `path`: the file to write.
+    - `content`: text, bytes, or a callable that writes into the open file.
+    - `binary`: whether the file is opened in binary mode (default: unless `content` is
+      text); text is UTF-8 with `newline=""`.
+    - `mode_like`: a file whose permission bits the new file takes (default: the umask's).
+
+    **Returns:** `path`. On any failure the temporary file is removed and `path` is as it was.
+    """
+    path = Path(path)
+    binary = not isinstance(content, str) if binary is None else binary
+    options = {} if binary else {"encoding": "utf-8", "newline": ""}
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb" if binary else "w", **options) as handle:
+            if callable(content):
+                content(handle)
+            else:
+                handle.write(content)
+            handle.flush()
+            os.fsync(handle.fileno())
+        if mode_like is not None:
+            shutil.copymode(mode_like, tmp)
+        else:
+            os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

@@ -15,14 +15,13 @@ import base64
 import html
 import json
 import os
-import shutil
-import tempfile
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from ._errors import MascotError
+from ._io import write_file
 
 __all__ = ["report_html", "write_report"]
 
@@ -406,19 +405,10 @@ def write_report(folder: str | os.PathLike[str]) -> Path:
     folder = Path(folder)
     text = report_html(folder)
     target = folder / REPORT
+    written = [folder / f for f in ("metrics.json", "sweep.json") if (folder / f).is_file()]
+    like = written[0] if written else None  # the mode of the folder's other files
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{REPORT}.", suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-            for written in ("metrics.json", "sweep.json"):  # the folder's other files' mode
-                if (folder / written).is_file():
-                    shutil.copymode(folder / written, tmp)
-                    break
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_file(target, text, mode_like=like)
     except OSError as err:
         raise MascotError(f"{target}: cannot write: {err.strerror or err}") from None
     return target

@@ -41,10 +41,8 @@ def cmd_check(args) -> int:
 
 def cmd_init(args) -> int:
     """`mascot init`: write the template or a shipped scenario, atomically."""
-    import os
-    import tempfile
-
     from .._errors import MascotError
+    from .._io import write_file
     from .._scenario._templates import example_text
 
     text = example_text(args.example)
@@ -57,14 +55,7 @@ def cmd_init(args) -> int:
     if not parent.is_dir():
         raise MascotError(f"{target}: the folder {parent} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_file(target, text)
     except OSError as err:
         raise MascotError(f"{target}: cannot write: {err.strerror}") from None
     text = f"wrote {target} (from {args.example}); next: mascot check {target}"

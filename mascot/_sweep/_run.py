@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import MascotError, ScenarioError
+from .._io import write_file
 from ._spec import SweepSpec, load_sweep
 
 __all__ = ["sweep", "plan_tasks", "TASKS_PER_WORKER"]
@@ -47,19 +48,6 @@ def plan_tasks(spec: SweepSpec, missing: set[int], workers: int) -> list[list[in
         for k in range(0, len(todo), size):
             tasks.append(todo[k : k + size])
     return tasks
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _prepare(out: Path, spec: SweepSpec, force: bool) -> dict[int, dict[str, Any]]:
@@ -99,7 +87,7 @@ def _prepare(out: Path, spec: SweepSpec, force: bool) -> dict[int, dict[str, Any
 
 def _lock(out: Path, spec: SweepSpec) -> None:
     (out / "parts").mkdir(parents=True, exist_ok=True)
-    _write_atomic(
+    write_file(
         out / LOCK,
         json.dumps({"digest": spec.digest, "source": spec.source, "points": len(spec.points)}),
     )
@@ -238,7 +226,7 @@ def sweep(
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
-        _write_atomic(target / "sweep.json", json.dumps(info, indent=2) + "\n")
+        write_file(target / "sweep.json", json.dumps(info, indent=2) + "\n")
     ds.attrs["wall_time_s"] = wall
     return ds
 
@@ -277,7 +265,7 @@ def _submit_all(distributed, client, spec, tasks, target, results, progress, fai
         content["task"] = task
         if target is not None:
             # named by the task's first point: written once; a repeat writes the same content
-            _write_atomic(
+            write_file(
                 target / "parts" / f"task-{task[0]:06d}.json",
                 json.dumps(content, sort_keys=True),
             )
