@@ -174,6 +174,14 @@ def test_a_name_with_a_line_break_is_one_escaped_line(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_check_shows_a_description_with_escape_sequences_escaped(tmp_path, capsys):
+    text = TINY.replace('"tiny"', '"tiny"\ndescription = "bell\\u0007 red\\u001b[31m"')
+    code, stdout, err = run_cli(["check", scenario(tmp_path, text)], capsys)
+    assert code == 0, err
+    assert "\x1b" not in stdout and "\x07" not in stdout
+    assert "bell\\x07 red\\x1b[31m" in stdout
+
+
 def test_a_name_is_never_read_as_markup(tmp_path, capsys):
     name = "[/] [bold]x[/bold] :smile: {task.total}"
     path = scenario(tmp_path, TINY.replace('"tiny"', f'"{name}"'))

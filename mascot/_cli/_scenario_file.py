@@ -35,7 +35,8 @@ def cmd_check(args) -> int:
     from .._scenario._check import check_scenario
 
     report = check_scenario(args.scenario)
-    sys.stdout.write(report.text)
+    # each line escaped: names and descriptions from the file may hold control characters
+    sys.stdout.write("".join(escape(line) + "\n" for line in report.lines))
     return EXIT_OK if report.ok else EXIT_ASSUMPTION
 
 
