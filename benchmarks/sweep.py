@@ -82,17 +82,11 @@ def run_sweep(folder: Path, points: int, t1: float, workers: int) -> dict:
     import distributed
 
     import mascot
+    from mascot._sweep._run import local_cluster
     from mascot._sweep._spec import load_sweep
 
     start = time.perf_counter()
-    cluster = distributed.LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        env={"PJRT_NPROC": "1"},
-        silence_logs=40,
-    )
+    cluster = local_cluster(workers)
     client = distributed.Client(cluster)
     started = time.perf_counter() - start
     t = time.perf_counter()

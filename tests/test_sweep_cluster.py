@@ -16,25 +16,15 @@ distributed = pytest.importorskip("distributed")
 
 import mascot  # noqa: E402
 from mascot import ScenarioError  # noqa: E402
+from mascot._sweep._run import local_cluster  # noqa: E402
 
 BASE = ROOT / "tests" / "bad_sweeps" / "base.toml"
 X0 = '"initial.x0" = [{uniform = [-1.0, 1.0]}, {uniform = [0.0, 2.0]}]\n'
 
 
-def _cluster():
-    return distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        env={"PJRT_NPROC": "1"},
-        silence_logs=40,
-    )
-
-
 @pytest.fixture(scope="module")
 def client():
-    cluster = _cluster()
+    cluster = local_cluster(2)
     c = distributed.Client(cluster)
     yield c
     c.close()
@@ -154,7 +144,7 @@ def test_a_killed_worker_is_survived(tmp_path):
         + "]\n"
     )
     path, out = _write(tmp_path, body), tmp_path / "kill"
-    cluster = _cluster()
+    cluster = local_cluster(2)
     c = distributed.Client(cluster)
     try:
         done = {}

@@ -35,6 +35,22 @@ def _dask():
     return distributed
 
 
+def local_cluster(workers: int | None = None):
+    """A `dask.distributed.LocalCluster` of `workers` one-thread worker processes (default:
+    one per core this process may use), each running JAX's CPU client on one thread
+    (`PJRT_NPROC=1`), with its dashboard on a free port."""
+    from .._runtime._xla import cores
+
+    return _dask().LocalCluster(
+        n_workers=workers or cores(),
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        env={"PJRT_NPROC": "1"},
+        silence_logs=logging.ERROR,
+    )
+
+
 def plan_tasks(spec: SweepSpec, missing: set[int], workers: int) -> list[list[int]]:
     """The tasks of the points `missing`: each holds points of one structure, at most
     `points_per_task` of them (default: the points split into `TASKS_PER_WORKER` tasks per
@@ -179,15 +195,7 @@ def sweep(
     cluster = None
     started = time.perf_counter()
     if own:
-        n = workers or os.cpu_count() or 1
-        cluster = distributed.LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",
-            env={"PJRT_NPROC": "1"},
-            silence_logs=logging.ERROR,
-        )
+        cluster = local_cluster(workers)
         client = distributed.Client(cluster)
     try:
         if say is not None:
