@@ -77,10 +77,12 @@ def agent_rhs(design: BacksteppingDesign, layout: StateLayout, agent, const, w, 
     return once(functools.partial(_agent_field, design, layout))(agent, const, w, t, s)
 
 
-def group_field(design: BacksteppingDesign, g: Group, w, t, s):
+def group_field(design: BacksteppingDesign, g: Group, w, t, s, rhs=None):
     """`(w', u)` of every agent of `g` at states `w` `(n_g, W)` and inputs `s` `(n_g,)`, in
-    `_pieces`."""
-    fn = jax.vmap(lambda a, c, w_, s_, lay=g.layout: agent_rhs(design, lay, a, c, w_, t, s_))
+    `_pieces`. `rhs(layout, agent, const, w, t, s)` is one agent's `(w', u)` (default:
+    `agent_rhs` of `design`)."""
+    rhs = functools.partial(agent_rhs, design) if rhs is None else rhs
+    fn = jax.vmap(lambda a, c, w_, s_, lay=g.layout: rhs(lay, a, c, w_, t, s_))
     cuts = _pieces(w.shape[0])
     if len(cuts) == 2:
         return fn(g.agents, g.const, w, s)
@@ -92,17 +94,19 @@ def group_field(design: BacksteppingDesign, g: Group, w, t, s):
     return tuple(jnp.concatenate(p) for p in zip(*pieces, strict=True))
 
 
-def group_linearise(design: BacksteppingDesign, g: Group, w, t, s, method: str):
-    """`(w', u, df/dw, df/dt, df/ds)` of every agent of `g`, its input `s_i` held fixed.
+def group_linearise(design: BacksteppingDesign, g: Group, w, t, s, method: str, rhs=None):
+    """`(w', u, df/dw, df/dt, df/ds)` of every agent of `g`, its input `s_i` held fixed
+    (`rhs` as for `group_field`).
 
     `method="autodiff"` differentiates the agent's field (forward mode);
     `method="finite_difference"` takes one-sided differences, all `W + 1` perturbed
     evaluations of an agent batched into one call."""
+    rhs = functools.partial(agent_rhs, design) if rhs is None else rhs
     if method == "autodiff":
 
         def one(a, c, w_, s_, lay=g.layout):
             def f(w__, t_, s__):
-                dw, u = agent_rhs(design, lay, a, c, w__, t_, s__)
+                dw, u = rhs(lay, a, c, w__, t_, s__)
                 return dw, (dw, u)
 
             (jw, jt, js), (dw, u) = jax.jacfwd(f, argnums=(0, 1, 2), has_aux=True)(w_, t, s_)
@@ -119,9 +123,7 @@ def group_linearise(design: BacksteppingDesign, g: Group, w, t, s, method: str):
             ws = jnp.concatenate([w_[None], w_[None] + jnp.diag(dwv), w_[None], w_[None]], axis=0)
             tv = jnp.full(size + 3, t).at[size + 1].add(dt)
             sv = jnp.full(size + 3, s_).at[size + 2].add(ds)
-            fv, uv = jax.vmap(lambda ww, tt, ss: agent_rhs(design, lay, a, c, ww, tt, ss))(
-                ws, tv, sv
-            )
+            fv, uv = jax.vmap(lambda ww, tt, ss: rhs(lay, a, c, ww, tt, ss))(ws, tv, sv)
             jw = ((fv[1 : size + 1] - fv[0]) / dwv[:, None]).T
             jt = (fv[size + 1] - fv[0]) / dt
             js = (fv[size + 2] - fv[0]) / ds

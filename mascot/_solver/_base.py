@@ -75,6 +75,12 @@ class AbstractSolver(eqx.Module):
         run the compiled loops of `kinds`)."""
         return True
 
+    @property
+    def supports_events(self) -> bool:
+        """Whether the solver stops its steps at a field's events (`AbstractField.has_events`:
+        a sampled controller, a channel), as a run with those needs."""
+        return True
+
     @abc.abstractmethod
     def init(self, field) -> Any:
         """What every step of a compiled loop reads and the loop computes once, before it

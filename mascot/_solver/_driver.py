@@ -54,7 +54,8 @@ def run_rounds(solver, problem, t0, t1, grid, y0, *, progress=None, compiled=Non
 
     **Returns:** `(state, {})`: the final `LoopState` and no statistics of its own.
     """
-    state = initial_state(problem.layouts, t0, y0, grid, stiff=solver.starts_stiff)
+    events = problem.initial_events(t0, y0)
+    state = initial_state(problem.layouts, t0, y0, grid, stiff=solver.starts_stiff, events=events)
     t_end, per_round = jax.device_put(np.asarray(t1, float)), FIRST_ROUND_STEPS
     other = compile_other_kind(problem, solver, state, t_end)
     try:

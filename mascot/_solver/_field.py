@@ -16,9 +16,11 @@ recomputed inside each loop fusion of the field that reads it.
 """
 
 import abc
+from typing import Any
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 from equinox import AbstractVar
 from jaxtyping import Array, Float
@@ -95,6 +97,48 @@ class AbstractField(eqx.Module):
     def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(senders, receivers, weights)` of the graph's edges, on the host."""
 
+    # -- events: a discrete state that changes at instants no step crosses -------------------
+
+    @property
+    def has_events(self) -> bool:
+        """Whether the field has a discrete state (`initial_events`) that changes at event
+        times (`next_event`, `jump`); the loop then stops every step at the next event."""
+        return False
+
+    def initial_events(self, t0: float, y0: tuple) -> Any:
+        """The discrete state at `t0`, with NumPy leaves (`()`: none)."""
+        return ()
+
+    def next_event(self, events) -> Array:
+        """The time of the next event after the discrete state `events` (`inf`: none)."""
+        return jnp.asarray(jnp.inf)
+
+    def jump(self, t, y, events) -> tuple[tuple[Array, ...], Any]:
+        """`(y, events)` after the events due at `t` (those within `EVENT_TOLERANCE` of
+        it)."""
+        return y, events
+
+    def given(self, events) -> "AbstractField":
+        """The field between events, with the discrete state `events` in force."""
+        return self
+
+    # -- what the results read ----------------------------------------------------------------
+
+    @property
+    def commands(self) -> bool:
+        """Whether the results record the commanded input `u_c` beside the applied `u`
+        (`actuation`): a field with an actuator or a held command."""
+        return False
+
+    def actuation(self, t, y) -> tuple[tuple[Array, ...], tuple[Array, ...]]:
+        """`(u_c, u)` per group: every agent's commanded and applied input."""
+        u = self.rhs_and_control(t, y)[1]
+        return u, u
+
+    def state_names(self) -> list[list[str]]:
+        """Per group, the name of each entry of an agent's state."""
+        return [lay.names() for lay in self.layouts]
+
     # -- combined ---------------------------------------------------------------------------
 
     def rhs_and_control(self, t, y):
@@ -124,4 +168,14 @@ def field(problem: AbstractField, t, y):
     return problem.rhs_and_control(t, jax.tree.map(kept, y))
 
 
-__all__ = ["AbstractField", "field"]
+def coincide(a, b) -> Array:
+    """Whether times `a` and `b` count as one instant: within `EVENT_TOLERANCE` of
+    `max(1, |b|)`, so that an event time computed by two formulas (`k h` and `d + j P`) is
+    one event."""
+    return jnp.abs(a - b) <= EVENT_TOLERANCE * jnp.maximum(1.0, jnp.abs(b))
+
+
+# Event times closer than this (relative to max(1, |t|)) are one instant.
+EVENT_TOLERANCE = 1e-12
+
+__all__ = ["EVENT_TOLERANCE", "AbstractField", "coincide", "field"]

@@ -14,8 +14,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._base import AbstractSolver
-from ._refresh import evaluate, fill_members, refresh
+from ._base import RUNNING, AbstractSolver
+from ._field import EVENT_TOLERANCE, coincide
+from ._refresh import evaluate, fill, fill_members, refresh
 from ._state import LoopState, unfinished
 
 KINDS = ("explicit", "implicit")
@@ -66,7 +67,47 @@ def advance(
         st = refresh(problem, implicit, st, t_end, jacobian=kind != "explicit")
         return solver.step(problem, consts, st, t_end, kind)
 
-    return jax.lax.while_loop(cond, body, state)
+    def body_with_events(st: LoopState):
+        st = fire(problem, implicit, st, t_end)
+        field = problem.given(st.events)
+        st = refresh(field, implicit, st, t_end, jacobian=kind != "explicit")
+        t_stop = jnp.minimum(t_end, problem.next_event(st.events))
+        return landed(solver.step(field, consts, st, t_stop, kind), t_stop)
+
+    return jax.lax.while_loop(cond, body_with_events if problem.has_events else body, state)
+
+
+def fire(problem, implicit, st: LoopState, t_end) -> LoopState:
+    """The events due at `st.t` (a step ended there, or the run starts there): the output
+    times before `t` are filled and the controls' integral taken up to `t` with the discrete
+    state before the events (the left limit), then `jump` changes the state and the discrete
+    state, and the point is due again (the output at `t` and the steps after it see the
+    state after the events)."""
+    due = (st.status == RUNNING) & (st.t >= problem.next_event(st.events) - _slack(st.t))
+
+    def before(q: LoopState) -> LoopState:
+        q = evaluate(problem.given(q.events), implicit, q, t_end, jacobian=False)
+        return fill(q, False, strict=True)
+
+    def go(q: LoopState) -> LoopState:
+        q = jax.lax.cond(q.h < 0, lambda a: a, before, q)
+        y, events = problem.jump(q.t, q.y, q.events)
+        return eqx.tree_at(
+            lambda a: (a.y, a.events, a.fresh, a.f_known, a.jac_age),
+            q,
+            (y, events, jnp.asarray(False), jnp.asarray(False), jnp.asarray(10**9, jnp.int64)),
+        )
+
+    return jax.lax.cond(due, go, lambda q: q, st)
+
+
+def _slack(t):
+    return EVENT_TOLERANCE * jnp.maximum(1.0, jnp.abs(t))
+
+
+def landed(st: LoopState, t_stop) -> LoopState:
+    """A step that ended within `EVENT_TOLERANCE` of `t_stop` ends at `t_stop` exactly."""
+    return eqx.tree_at(lambda q: q.t, st, jnp.where(coincide(st.t, t_stop), t_stop, st.t))
 
 
 compiled_advance = eqx.filter_jit(advance)
@@ -93,6 +134,8 @@ def advance_members(
     member stops where its loop switches to the other kind."""
     kind = check_kind(solver, kind)
     implicit = solver.implicit
+    if problem.has_events:
+        raise ValueError("a field with events runs as a single run (advance), not in a batch")
 
     def one_refresh(g, st):
         return evaluate(problem.with_groups(g), implicit, st, t_end, jacobian=kind != "explicit")

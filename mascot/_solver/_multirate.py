@@ -125,6 +125,10 @@ class Multirate(AbstractSolver):
         return False
 
     @property
+    def supports_events(self) -> bool:
+        return False
+
+    @property
     def supports_ensembles(self) -> bool:
         return False
 

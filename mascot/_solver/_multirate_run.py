@@ -70,6 +70,8 @@ class MultirateState:
     worst: int
     status: int
     part_steps: int = 0
+    energy: tuple[np.ndarray, ...] | None = None  # not accumulated over the parts' steps
+    events: tuple = ()
     agent_steps: int = 0
     parts: int = 0
     largest_part: int = 0

@@ -77,6 +77,12 @@ def evaluate(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) ->
         jnp.maximum(p, jnp.abs(a[..., : p.shape[-1]])) for p, a in zip(st.peak_x, st.y, strict=True)
     )
     peak_u = tuple(jnp.maximum(p, jnp.abs(a)) for p, a in zip(st.peak_u, u, strict=True))
+    # int u^2 dt by the trapezoidal rule over the evaluated points (the controls are
+    # continuous between points, and an event's left and right values are both evaluated)
+    span = jnp.where(due, st.t - st.t_u, 0.0)
+    energy = tuple(
+        e + 0.5 * span * (a**2 + b**2) for e, a, b in zip(st.energy, st.u, u, strict=True)
+    )
     return eqx.tree_at(
         lambda q: (
             q.fresh,
@@ -91,6 +97,8 @@ def evaluate(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) ->
             q.worst,
             q.peak_u,
             q.peak_x,
+            q.energy,
+            q.t_u,
             q.rhs_evals,
             q.jac_evals,
             q.jac_age,
@@ -109,6 +117,8 @@ def evaluate(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) ->
             worst,
             peak_u,
             peak_x,
+            energy,
+            jnp.where(due, st.t, st.t_u),
             st.rhs_evals + (due & ~st.f_known),
             st.jac_evals + due_jac,
             jnp.where(due_jac, 1, st.jac_age + due),
@@ -116,12 +126,13 @@ def evaluate(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) ->
     )
 
 
-def pending(st: LoopState, upto) -> jax.Array:
-    """Whether output time `upto` is due: inside the range, passed by `st.t`, and the last
-    evaluation finite."""
+def pending(st: LoopState, upto, strict: bool = False) -> jax.Array:
+    """Whether output time `upto` is due: inside the range, passed by `st.t` (`strict`:
+    before `st.t`), and the last evaluation finite."""
     n_out = st.ts.shape[0]
     nxt = st.ts[jnp.minimum(upto, n_out - 1)]
-    return (upto < n_out) & (nxt <= st.t) & (st.status != NON_FINITE)
+    passed = nxt < st.t if strict else nxt <= st.t
+    return (upto < n_out) & passed & (st.status != NON_FINITE)
 
 
 def output(st: LoopState, upto, first):
@@ -139,9 +150,10 @@ def next_output(st: LoopState, upto) -> jax.Array:
     return jnp.where(upto < n_out, st.ts[jnp.minimum(upto, n_out - 1)], jnp.inf)
 
 
-def fill(st: LoopState, first) -> LoopState:
+def fill(st: LoopState, first, strict: bool = False) -> LoopState:
     """Fill the output times that the last step passed (`first`: the state is the initial
-    point, evaluated just now)."""
+    point, evaluated just now; `strict`: those before `st.t` only, the one at `st.t` left to
+    the next fill)."""
 
     def body(carry):
         upto, saved = carry
@@ -149,7 +161,7 @@ def fill(st: LoopState, first) -> LoopState:
         return upto + 1, tuple(b.at[upto].set(v) for b, v in zip(saved, val, strict=True))
 
     upto, saved = jax.lax.while_loop(
-        lambda carry: pending(st, carry[0]), body, (st.saved_upto, st.saved)
+        lambda carry: pending(st, carry[0], strict), body, (st.saved_upto, st.saved)
     )
     return eqx.tree_at(
         lambda q: (q.saved, q.saved_upto, q.t_out), st, (saved, upto, next_output(st, upto))

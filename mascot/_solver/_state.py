@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -53,6 +55,9 @@ class LoopState(eqx.Module):
     probe: tuple[Array, ...]  # implicit phase: power iteration for the dominant eigenvalue
     peak_u: tuple[Array, ...]
     peak_x: tuple[Array, ...]
+    energy: tuple[Array, ...]  # int u^2 dt up to t_u (trapezoidal over the evaluated points)
+    t_u: Float[Array, ""]  # the time of the controls `u`
+    events: Any = ()  # the field's discrete state (`AbstractField.initial_events`)
 
 
 def finite(tree) -> Array:
@@ -66,7 +71,7 @@ def flat_worst(tree) -> Array:
     return jnp.argmax(flat)
 
 
-def initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
+def initial_state(layouts, t0, y0, ts, *, stiff: bool = True, events: Any = ()) -> LoopState:
     """The loop state at `(t0, y0)`; the first iteration evaluates the vector field.
     `stiff=False` starts with the explicit method (`AutoSwitch`).
 
@@ -74,12 +79,12 @@ def initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
     types as the initial one and one compilation serves the whole run. The leaves are built in
     NumPy (`host_initial_state`) and transferred: built by JAX operations one by one, each new
     shape would compile a small program."""
-    return jax.device_put(host_initial_state(layouts, t0, y0, ts, stiff=stiff))
+    return jax.device_put(host_initial_state(layouts, t0, y0, ts, stiff=stiff, events=events))
 
 
-def host_initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
+def host_initial_state(layouts, t0, y0, ts, *, stiff: bool = True, events: Any = ()) -> LoopState:
     """`initial_state` with NumPy arrays for its leaves (an ensemble stacks its members'
-    states on the host)."""
+    states on the host); `events` is the field's initial discrete state."""
     ts = np.asarray(ts)
     dtype = ts.dtype
     y0 = tuple(np.asarray(a) for a in y0)
@@ -131,6 +136,9 @@ def host_initial_state(layouts, t0, y0, ts, *, stiff: bool = True) -> LoopState:
         peak_x=tuple(
             full(a.shape[:-1] + (lay.m,), 0.0) for a, lay in zip(y0, layouts, strict=True)
         ),
+        energy=tuple(full(a.shape[:-1], 0.0) for a in y0),
+        t_u=scalar(t0),
+        events=events,
     )
     return state
 
