@@ -127,6 +127,12 @@ class ClosedLoop(AbstractField):
         groups = []
         for members in keys.values():
             idx = np.asarray(members)
+            # the true gains reach the controller only in the known-gain baseline
+            gains = (
+                None
+                if network.design.uses_nussbaum
+                else jnp.asarray(np.stack([np.asarray(network.agents[i].gains) for i in members]))
+            )
             const = AgentConstants(
                 c=jnp.asarray(np.tile(per["c"], (idx.size, 1))),
                 mu=jnp.asarray(np.tile(per["mu"], (idx.size, 1))),
@@ -134,6 +140,7 @@ class ClosedLoop(AbstractField):
                 lam=jnp.asarray(lam[idx]),
                 gamma=jnp.asarray(np.asarray(gammas, float)[idx]),
                 is_root=jnp.asarray(root[idx].astype(float)),
+                g=gains,
             )
             first = network.agents[members[0]]
             groups.append(

@@ -19,6 +19,11 @@ Known-gain leading steps (`known_gains`, Example 1; see docs/algorithm.md): a st
 `alpha_l = -(c_l z_l + Delta_l - varpi_{l-1}) / g_l` with `Delta_l = zeta_l tanh(z_l/eps)`;
 it has no `k_l` and no `theta_hat_l`, and its known dynamics `x'_l = g_l x_{l+1}` enter the
 next step's `varpi` instead of its `phibar`.
+
+The known-gain baseline (`BacksteppingDesign(controller="known_gains")`): the same design given
+each agent's true gains (`AgentConstants.g`), `alpha_l = -v_l / g_l` at every adaptive step
+instead of `N(k_l) v_l`, with no `k` state; `v_l`, `phibar_l`, `varpi_{l-1}` and the
+`theta_hat`, `zeta` laws are unchanged.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._agent import AbstractRegressor
+from .._errors import DesignError
 from .._reference import xi_dot
 from ._constants import BacksteppingDesign
 from ._layout import StateLayout
@@ -42,7 +48,10 @@ UNROLL_MAX_ORDER = 3
 
 
 class AgentConstants(eqx.Module):
-    """One agent's numeric design data, stacked along a leading axis for vectorisation."""
+    """One agent's numeric design data, stacked along a leading axis for vectorisation.
+
+    `g` is the agent's true gains `g_{i,1..m}`, given to the known-gain baseline only
+    (`controller = "known_gains"`); None for the paper's controller, which never sees them."""
 
     c: Float[Array, " m"]
     mu: Float[Array, " m"]
@@ -50,6 +59,7 @@ class AgentConstants(eqx.Module):
     lam: Float[Array, " m"]
     gamma: Float[Array, ""]
     is_root: Float[Array, ""]
+    g: Float[Array, " m"] | None = None
 
 
 class ControlSignals(eqx.Module):
@@ -117,8 +127,11 @@ def _level(ctx: _Context, w, t, l: int):
     if unknown:
         theta_hat = w[lay.theta(l)]
         v = cst.c[l - 1] * z + jnp.sum(theta_hat * phibar) + delta - varpi
-        alpha = d.nussbaum(k[l - 1 - lay.known]) * v
-        info["k_dot"].append(v * z)
+        if lay.nussbaum:
+            alpha = d.nussbaum(k[l - 1 - lay.known]) * v
+            info["k_dot"].append(v * z)
+        else:  # the known-gain baseline: the true gain in place of the Nussbaum search
+            alpha = -v / cst.g[l - 1]
         info["theta_hat_dot"].append(cst.rho[l - 1] * phibar * z)
     else:
         alpha = -(cst.c[l - 1] * z + delta - varpi) / d.known_gains[l - 1]
@@ -137,9 +150,9 @@ def _drift(ctx: _Context, w, xid, info, upto: int):
         ctx.design.known_gains[q - 1] * w[q] if q <= min(upto, lay.known) else zero
         for q in range(1, lay.m + 1)
     ]
-    n_adaptive = max(upto - lay.known, 0)
+    n_adaptive = max(upto - lay.known, 0) if lay.nussbaum else 0
     k_part = [info["k_dot"][j] for j in range(n_adaptive)]
-    k_part += [zero] * (lay.m - lay.known - n_adaptive)
+    k_part += [zero] * (len(lay.k_steps) - n_adaptive)
     zeta_part = [info["zeta_dot"][q - 1] if q <= upto else zero for q in range(1, lay.m + 1)]
     theta_part = [
         info["theta_hat_dot"][q - lay.known - 1]
@@ -162,7 +175,15 @@ def control(
 ) -> ControlSignals:
     """One agent's controller (eqs. (2)-(11)): a function of its own closed-loop state `w`
     (plant state `x` and controller states `xi, k, zeta, theta_hat`), the time `t` and the
-    single number it hears, `s = sum_j a_ij y_j`. Nothing else about the neighbours enters."""
+    single number it hears, `s = sum_j a_ij y_j`. Nothing else about the neighbours enters.
+    The known-gain baseline also reads the agent's own gains `const.g`; its `k_dot` is empty."""
+    if layout.nussbaum != design.uses_nussbaum:
+        raise DesignError(
+            f"the layout (nussbaum={layout.nussbaum}) does not match the design's controller "
+            f"{design.controller!r}"
+        )
+    if not layout.nussbaum and const.g is None:
+        raise DesignError("the known_gains controller needs the agent's gains (AgentConstants.g)")
     ctx = _Context(design, layout, regressor, const, s)
     u, info = _level(ctx, w, t, layout.m)
     xi = w[layout.xi]
@@ -170,7 +191,7 @@ def control(
         u=u,
         z=jnp.stack(info["z"]),
         alpha=jnp.stack(info["alpha"]),
-        k_dot=jnp.stack(info["k_dot"]),
+        k_dot=jnp.stack(info["k_dot"]) if info["k_dot"] else jnp.zeros((0,), w.dtype),
         zeta_dot=jnp.stack(info["zeta_dot"]),
         theta_hat_dot=tuple(info["theta_hat_dot"]),
         xi_dot=xi_dot(xi, s, const.lam, const.gamma, const.is_root),

@@ -1,19 +1,20 @@
 """The design constants of the controller, eqs. (3)-(11): `c`, `mu`, `rho` per step, the
-Nussbaum function, the smoothing schedule `epsilon` and the known-gain leading steps; their
-validation and the `[design]` table they are read from and written to."""
+Nussbaum function, the smoothing schedule `epsilon`, the known-gain leading steps and the
+controller (the paper's Nussbaum design or the known-gain baseline); their validation and the
+`[design]` table they are read from and written to."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal, get_args
 
 import equinox as eqx
 import numpy as np
 
 from .._epsilon import EPSILON_KINDS, AbstractEpsilon, ExponentialDecay
 from .._errors import DesignError, MascotError
-from .._keypath import Fail, check_keys, check_kind, check_number, fail_with, join
+from .._keypath import Fail, check_keys, check_kind, check_number, fail_with, join, show
 from .._nussbaum import NUSSBAUM_KINDS, AbstractNussbaum, SquaredCosine
 from ._layout import StateLayout
 
@@ -40,7 +41,12 @@ def _numeric(value) -> bool:
     return True
 
 
-_KEYS = ("c", "mu", "rho", "known_gains", "nussbaum", "epsilon")
+_KEYS = ("c", "mu", "rho", "known_gains", "nussbaum", "epsilon", "controller")
+
+Controller = Literal["nussbaum", "known_gains"]
+CONTROLLERS: tuple[str, ...] = get_args(Controller)
+"""The controllers: `"nussbaum"`, the paper's (`alpha_l = N(k_l) v_l`), and `"known_gains"`,
+the baseline that is given the plant's gains (`alpha_l = -v_l / g_l`, no `k`)."""
 
 
 def _strategy(value: Any, path: str, kinds: Mapping[str, type], base: type, fail: Fail) -> Any:
@@ -73,6 +79,10 @@ class BacksteppingDesign(eqx.Module):
     one value for all steps or one per step. `nussbaum` is `N` (default `k^2 cos k`);
     `epsilon` the smoothing schedule (default `exp(-0.05 t)`); `known_gains` the gains of
     leading steps that are known and carry no uncertainty (Example 1 uses `(1.0,)`).
+    `controller` is `"nussbaum"` (the paper's design, the default) or `"known_gains"`: the
+    baseline that is given every agent's true gains and uses `alpha_l = -v_l / g_l` at every
+    adaptive step, with no Nussbaum gain and no `k` state (docs/algorithm.md, "The known-gain
+    baseline").
     """
 
     c: tuple[float, ...] = eqx.field(static=True)
@@ -81,6 +91,7 @@ class BacksteppingDesign(eqx.Module):
     nussbaum: AbstractNussbaum
     epsilon: AbstractEpsilon
     known_gains: tuple[float, ...] = eqx.field(static=True)
+    controller: Controller = eqx.field(static=True)
 
     def __init__(
         self,
@@ -91,6 +102,7 @@ class BacksteppingDesign(eqx.Module):
         nussbaum: AbstractNussbaum | None = None,
         epsilon: AbstractEpsilon | None = None,
         known_gains: Sequence[float] = (),
+        controller: Controller = "nussbaum",
     ):
         self.c = _step_constants("c", c, None)
         self.mu = _step_constants("mu", mu, None)
@@ -110,6 +122,11 @@ class BacksteppingDesign(eqx.Module):
             if not (isinstance(g, int | float) and math.isfinite(g) and g != 0):
                 raise DesignError(f"known_gains[{l - 1}] (g_{l}) must be finite and nonzero: {g!r}")
         self.known_gains = tuple(float(g) for g in gains)
+        if not (isinstance(controller, str) and controller in CONTROLLERS):
+            raise DesignError(
+                f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}"
+            )
+        self.controller = controller
 
     def per_step(self, m: int) -> dict[str, np.ndarray]:
         """`c`, `mu`, `rho` broadcast to `m` steps (DesignError on a length mismatch)."""
@@ -126,8 +143,14 @@ class BacksteppingDesign(eqx.Module):
             )
         return out
 
+    @property
+    def uses_nussbaum(self) -> bool:
+        """Whether the adaptive steps search with Nussbaum gains (`controller = "nussbaum"`)
+        rather than divide by the plant's gains (the known-gain baseline)."""
+        return self.controller == "nussbaum"
+
     def layout(self, m: int, p: int) -> StateLayout:
-        return StateLayout(m=m, p=p, known=len(self.known_gains))
+        return StateLayout(m=m, p=p, known=len(self.known_gains), nussbaum=self.uses_nussbaum)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, m: int | None = None) -> BacksteppingDesign:
@@ -137,7 +160,8 @@ class BacksteppingDesign(eqx.Module):
 
         - `data`: `c`, `mu`, `rho` (lists of positive numbers, one for all steps or one per
           step; default 1), `known_gains` (nonzero numbers), `nussbaum` and `epsilon` (a kind
-          name, a table `{kind = ..., <parameter> = ...}`, or the object itself).
+          name, a table `{kind = ..., <parameter> = ...}`, or the object itself),
+          `controller` (`"nussbaum"`, the default, or `"known_gains"`).
         - `m`: the agents' order, if known: then the lengths are checked against it.
 
         A bad value raises [`mascot.DesignError`][] whose message starts with its key path in
@@ -165,6 +189,9 @@ class BacksteppingDesign(eqx.Module):
                 f"has {len(known)} entries; at most m - 1 = {m - 1} leading steps can have a "
                 "known gain (the last step always adapts with a Nussbaum gain)",
             )
+        controller = data.get("controller", "nussbaum")
+        if not (isinstance(controller, str) and controller in CONTROLLERS):
+            fail("controller", f"is {show(controller)}; one of {', '.join(CONTROLLERS)}")
         epsilon = _strategy(data.get("epsilon"), "epsilon", EPSILON_KINDS, AbstractEpsilon, fail)
         nussbaum = _strategy(
             data.get("nussbaum"), "nussbaum", NUSSBAUM_KINDS, AbstractNussbaum, fail
@@ -177,6 +204,7 @@ class BacksteppingDesign(eqx.Module):
                 known_gains=known,
                 nussbaum=nussbaum,
                 epsilon=epsilon,
+                controller=controller,
             )
         except DesignError as err:
             fail("", str(err))
@@ -191,4 +219,5 @@ class BacksteppingDesign(eqx.Module):
             "known_gains": list(self.known_gains),
             "nussbaum": self.nussbaum.to_dict(),
             "epsilon": self.epsilon.to_dict(),
+            "controller": self.controller,
         }

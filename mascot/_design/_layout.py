@@ -11,12 +11,14 @@ class StateLayout(eqx.Module):
     Order: `x (m), xi (m), k (m - r), zeta (m), theta_hat_{r+1}, ..., theta_hat_m` where `r` is
     the number of leading known-gain steps (no `k` and no `theta_hat` there) and
     `theta_hat_l` has `(l - 1 - r) + p` entries (it estimates
-    `[-g_{r+1}, ..., -g_{l-1}, theta^T]^T`; docs/algorithm.md section 4).
+    `[-g_{r+1}, ..., -g_{l-1}, theta^T]^T`; docs/algorithm.md section 4). Without Nussbaum
+    gains (`nussbaum=False`, the known-gain baseline) `k` is empty.
     """
 
     m: int = eqx.field(static=True)
     p: int = eqx.field(static=True)
     known: int = eqx.field(static=True, default=0)
+    nussbaum: bool = eqx.field(static=True, default=True)
 
     def theta_dim(self, l: int) -> int:
         """Entries of `theta_hat_l` for an unknown-gain step `l > known`."""
@@ -25,6 +27,12 @@ class StateLayout(eqx.Module):
     @property
     def unknown_steps(self) -> range:
         return range(self.known + 1, self.m + 1)
+
+    @property
+    def k_steps(self) -> range:
+        """The steps `l` with a Nussbaum argument `k_l`, in the order of `k` (none for the
+        known-gain baseline)."""
+        return range(self.known + 1, self.m + 1) if self.nussbaum else range(0)
 
     @property
     def x(self) -> slice:
@@ -37,22 +45,22 @@ class StateLayout(eqx.Module):
     @property
     def k(self) -> slice:
         start = 2 * self.m
-        return slice(start, start + self.m - self.known)
+        return slice(start, start + len(self.k_steps))
 
     @property
     def zeta(self) -> slice:
-        start = 3 * self.m - self.known
+        start = self.k.stop
         return slice(start, start + self.m)
 
     def theta(self, l: int) -> slice:
-        start = 4 * self.m - self.known
+        start = self.zeta.stop
         for q in range(self.known + 1, l):
             start += self.theta_dim(q)
         return slice(start, start + self.theta_dim(l))
 
     @property
     def size(self) -> int:
-        return self.theta(self.m).stop if self.m > self.known else 4 * self.m - self.known
+        return self.theta(self.m).stop if self.m > self.known else self.zeta.stop
 
     @property
     def max_theta_dim(self) -> int:
@@ -63,7 +71,7 @@ class StateLayout(eqx.Module):
         `theta_hat_2[1]` (1-based)."""
         names = [f"x_{l}" for l in range(1, self.m + 1)]
         names += [f"xi_{l}" for l in range(1, self.m + 1)]
-        names += [f"k_{l}" for l in self.unknown_steps]
+        names += [f"k_{l}" for l in self.k_steps]
         names += [f"zeta_{l}" for l in range(1, self.m + 1)]
         for l in self.unknown_steps:
             names += [f"theta_hat_{l}[{j}]" for j in range(1, self.theta_dim(l) + 1)]

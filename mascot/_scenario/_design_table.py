@@ -1,6 +1,7 @@
 """The `[design]` table of a scenario file: the constants of [`mascot.BacksteppingDesign`][]
-(eqs. (3)-(11)), `lambda` and `root_gamma` of the reference generator (eq. (2)), and the
-known-gain condition on the agents of the file.
+(eqs. (3)-(11)), `lambda` and `root_gamma` of the reference generator (eq. (2)), the
+`controller` (`"nussbaum"`, the paper's, or `"known_gains"`, the baseline given the plant's
+gains) and the known-gain condition on the agents of the file.
 
 Numbers may be expressions of the document's constants; they are evaluated here and the design
 reads the numbers ([`mascot.BacksteppingDesign.from_dict`][]). A failing root condition on
@@ -25,7 +26,17 @@ from ._expr import compile_expression
 from ._expression_models import ExpressionEpsilon
 from ._models import ResolvedModels
 
-_KEYS = ("c", "mu", "rho", "lambda", "known_gains", "nussbaum", "epsilon", "root_gamma")
+_KEYS = (
+    "c",
+    "mu",
+    "rho",
+    "lambda",
+    "known_gains",
+    "nussbaum",
+    "epsilon",
+    "root_gamma",
+    "controller",
+)
 
 
 def _epsilon(ctx, value, constants, t1, failures) -> AbstractEpsilon | dict | str | None:
@@ -100,8 +111,9 @@ def read_design(ctx: _Ctx, data, m: int, n: int, constants, t1, failures):
     epsilon = _epsilon(ctx, d.get("epsilon"), constants, t1, failures)
     if epsilon is not None:
         table["epsilon"] = epsilon
-    if "nussbaum" in d:
-        table["nussbaum"] = d["nussbaum"]
+    for key in ("nussbaum", "controller"):
+        if key in d:
+            table[key] = d[key]
     try:
         design = BacksteppingDesign.from_dict(table, m=m)
     except DesignError as err:
