@@ -18,6 +18,7 @@ The public names, in data-flow order:
 - controller design (eqs. (3)-(11)): `BacksteppingDesign`, `AbstractNussbaum`, `SquaredCosine`,
     `SquaredSine`, `ExponentialCosine`, `AbstractEpsilon`, `ExponentialDecay`, `RationalDecay`;
 - closed loop: `Network`;
+- practical conditions of a run: `SampledControl`, `Channel`, `Actuator`;
 - integration: `AbstractSolver`, `RosenbrockW`, `AutoSwitch`, `Multirate`, `simulate`,
     `SimulationResult`, `simulate_ensemble`, `EnsembleResult`;
 - metrics: `metrics`, `Metrics`, `settling_time`;
@@ -28,6 +29,7 @@ The public names, in data-flow order:
     `scenario_from_dict`, `scenario_from_text`, `check_scenario`, `CheckReport`,
     `scenario_members`, `ExpressionRegressor`, `ExpressionDisturbance`, `ExpressionEpsilon`,
     `expression_agent`, `register_agent_kind`, `register_agent_template`;
+- comparing runs side by side (docs/compare.md, `mascot docs compare`): `compare`, `Comparison`;
 - sweeps over scenario keys on Dask distributed (docs/sweep.md): `sweep`;
 - the paper's cases: `PAPER_CASES`, `paper_scenario`, `paper_case_spec`;
 - errors: `MascotError` and its subclasses `TopologyError`, `ModelError`, `DesignError`,
@@ -48,6 +50,8 @@ from ._agent import Sinusoid as Sinusoid
 from ._cases import PAPER_CASES as PAPER_CASES
 from ._cases import paper_case_spec as paper_case_spec
 from ._cases import paper_scenario as paper_scenario
+from ._compare import Comparison as Comparison
+from ._compare import compare as compare
 from ._design._constants import BacksteppingDesign as BacksteppingDesign
 from ._ensemble import EnsembleResult as EnsembleResult
 from ._ensemble import simulate_ensemble as simulate_ensemble
@@ -83,6 +87,9 @@ from ._plot import plot_spread as plot_spread
 from ._plot import plot_states as plot_states
 from ._plot import plot_states_grid as plot_states_grid
 from ._plot_topology import plot_topology as plot_topology
+from ._practice._options import Actuator as Actuator
+from ._practice._options import Channel as Channel
+from ._practice._options import SampledControl as SampledControl
 from ._reference import ReferenceGenerator as ReferenceGenerator
 from ._reference import binomial_lambda as binomial_lambda
 from ._reference import check_lambda as check_lambda

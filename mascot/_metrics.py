@@ -9,6 +9,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ._errors import MascotError
+from ._practice._metrics import practice_metrics
 from ._result import SimulationResult
 
 __all__ = ["Claim", "Metrics", "claims", "metrics", "settling_time"]
@@ -92,6 +93,28 @@ class Metrics:
     (ii))."""
     all_finite: bool
     """Whether every saved state and every controller signal is finite: objective (i)."""
+    controller: str = "nussbaum"
+    """`"nussbaum"` (the paper's) or `"known_gains"` (the baseline given the true gains)."""
+    control_energy: list[float] | None = None
+    """`int u_i^2 dt` of the applied input per agent, over every accepted step (None for a
+    `Multirate` run)."""
+    control_energy_total: float | None = None
+    """The sum of `control_energy`."""
+    saturation_time: list[float] | None = None
+    """With an actuator limit: the time with `|u_c| > limit` per agent, on the output grid."""
+    saturation_time_max: float | None = None
+    """The largest of `saturation_time`."""
+    time_within_limit: list[float | None] | None = None
+    """With an actuator limit: per agent, the time after which `|u_c| <= limit` to the end
+    (None where it ends above the limit)."""
+    time_within_limit_max: float | None = None
+    """The largest of `time_within_limit` (None when some agent ends above the limit)."""
+    practical_bound: float | None = None
+    """The largest spread over the last 10 % of the horizon: the practical consensus bound."""
+    messages: dict[str, Any] | None = None
+    """With a channel: the messages (one value over one edge) sent, lost, delivered and in
+    flight at the end, in all and per sending agent, and the values each agent sends per
+    second (`values_per_agent_per_second`: their mean)."""
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a `dict` of JSON types, in field order: the content of
@@ -156,6 +179,7 @@ def metrics(
             None if gamma_root is None else np.abs(result.y[-1] - gamma_root).tolist()
         ),
         all_finite=finite,
+        **practice_metrics(result, ds),
     )
 
 
@@ -193,6 +217,7 @@ def _without_trajectory(result: SimulationResult, facts: dict[str, Any]) -> Metr
         final_abs_z=None,
         final_distance_to_gamma_root=None,
         all_finite=False,
+        **practice_metrics(result, {}),
     )
 
 

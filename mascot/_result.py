@@ -23,9 +23,15 @@ if TYPE_CHECKING:  # xarray loads on the first conversion
 
 
 @eqx.filter_jit
-def signals_on_grid(closed: ClosedLoop, ts, states):
+def signals_on_grid(closed, ts, states):
     """Every agent's `ControlSignals` (per group) at the times `ts` and states `states`."""
     return jax.vmap(closed.signals)(ts, states)
+
+
+@eqx.filter_jit
+def actuation_on_grid(closed, ts, states):
+    """`(u_c, u)` per group at the times `ts` and states `states`."""
+    return jax.vmap(closed.actuation)(ts, states)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,13 +53,31 @@ class SimulationResult:
     x0: np.ndarray
     xi0: np.ndarray
     diverged: dict[str, Any] | None = None
+    energy: np.ndarray | None = None  # (n,) int u^2 dt over every accepted step
+    events: Any = None  # the discrete state at the end (a run with control or a channel)
+    options: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    t0: float = 0.0
 
     @property
     def complete(self) -> bool:
         return self.status == DONE
 
     @classmethod
-    def from_loop(cls, *, network, closed, state, status, gammas, x0, xi0, wall_time, solver):
+    def from_loop(
+        cls,
+        *,
+        network,
+        closed,
+        state,
+        status,
+        gammas,
+        x0,
+        xi0,
+        wall_time,
+        solver,
+        options=None,
+        t0=0.0,
+    ):
         upto = int(state.saved_upto)
         states = tuple(np.asarray(a)[:upto] for a in state.saved)
         ts = np.asarray(state.ts)[:upto]
@@ -72,6 +96,11 @@ class SimulationResult:
         }
         peak_u = np.asarray(closed.scatter([jnp.asarray(a) for a in state.peak_u]))
         peak_x = np.asarray(closed.scatter([jnp.asarray(a) for a in state.peak_x]))
+        energy = (
+            None
+            if state.energy is None
+            else np.asarray(closed.scatter([jnp.asarray(a) for a in state.energy]))
+        )
         t_final = float(state.t)
         diverged = None
         if status == DONE:
@@ -104,6 +133,10 @@ class SimulationResult:
             x0=x0,
             xi0=xi0,
             diverged=diverged,
+            energy=energy,
+            events=jax.device_get(state.events) if jax.tree.leaves(state.events) else None,
+            options=dict(options or {}),
+            t0=float(t0),
         )
 
     # -- agent-ordered views ------------------------------------------------------------
@@ -146,7 +179,7 @@ class SimulationResult:
 
         def pad_k(lay, w):
             out = np.full(w.shape[:2] + (m,), np.nan)
-            out[..., lay.known :] = w[..., lay.k]
+            out[..., [l - 1 for l in lay.k_steps]] = w[..., lay.k]
             return out
 
         def theta(lay, w):
@@ -164,6 +197,12 @@ class SimulationResult:
         x = self.x
         xi = self._gather(lambda lay, w: w[..., lay.xi])
         u = alpha[..., m - 1]
+        commanded = None
+        if self.closed.commands:
+            pair = actuation_on_grid(
+                self.closed, jnp.asarray(self.ts), tuple(map(jnp.asarray, self.states))
+            )
+            commanded, u = (np.asarray(self.closed.scatter(p, axis=1)) for p in pair)
         dims3 = ("time", "agent", "step")
         data = {
             "x": (dims3, x),
@@ -175,6 +214,7 @@ class SimulationResult:
             "zeta": (dims3, self._gather(lambda lay, w: w[..., lay.zeta])),
             "theta_hat": (dims3 + ("entry",), self._gather(theta)),
             "u": (("time", "agent"), u),
+            **({} if commanded is None else {"u_c": (("time", "agent"), commanded)}),
             "y": (("time", "agent"), x[..., 0]),
             "xi_1": (("time", "agent"), xi[..., 0]),
             "spread": (("time",), self.spread),
@@ -275,6 +315,10 @@ class SimulationResult:
 
         ds = xr.Dataset(self.variables(), coords=self.coords())
         ds.attrs.update({key: val for key, val in self.stats.items()})
+        for name, table in self.options.items():
+            for key, value in table.items():
+                ds.attrs[f"{name}_{key}"] = value if not isinstance(value, list) else str(value)
+        ds.attrs["controller"] = self.network.design.controller
         ds.attrs["complete"] = int(self.complete)
         ds.attrs["message"] = self.message
         ds.attrs["case"] = self.network.topology.case
@@ -302,7 +346,8 @@ DESCRIPTIONS = {
     "nussbaum": "Nussbaum gain N(k_{i,l})",
     "zeta": "robust-term estimate zeta_{i,l}",
     "theta_hat": "parameter estimate theta_hat_{i,l}, NaN-padded",
-    "u": "control input u_i",
+    "u": "control input u_i applied to the plant",
+    "u_c": "control input u_i commanded by the controller (before the actuator)",
     "y": "output y_i = x_{i,1}",
     "xi_1": "reference output xi_{i,1} (eq. (2))",
     "spread": "max_ij |y_i - y_j|",
@@ -320,7 +365,7 @@ _STEP_UNITS = ("x", "xi", "z", "peak_abs_x")
 # variables in the units of the output y = x_1
 _OUTPUT_UNITS = ("y", "xi_1", "spread", "gamma_root")
 # variables in the units of the input u
-_INPUT_UNITS = ("u", "peak_abs_u")
+_INPUT_UNITS = ("u", "u_c", "peak_abs_u")
 _DIMENSIONLESS = ("adjacency",)
 
 # Example 1 of the paper: the Norrbin course model, x1 = course, x2 = yaw rate, u = rudder angle
@@ -334,8 +379,15 @@ _PAPER_TITLES = {
     "example1_s1": "Example 1, S1",
     "example1_s2": "Example 1, S2",
     "example2": "Example 2",
+    "example1_baseline": "Example 1, S1, known-gain baseline",
+    "example2_baseline": "Example 2, known-gain baseline",
+    "example1_rudder": "Example 1, S1, with rudder limits",
+    "example2_network": "Example 2 over a sampled, lossy, delayed network",
 }
-_PAPER_PHYSICS = {"example1_s1": _NORRBIN, "example1_s2": _NORRBIN}
+_PAPER_PHYSICS = {
+    name: _NORRBIN
+    for name in ("example1_s1", "example1_s2", "example1_baseline", "example1_rudder")
+}
 REFERENCE = (
     "Wang, Wang, Ding & Ji, Distributed Consensus of Nonlinear Multi-Agent Systems With "
     "Mismatched Uncertainties and Unknown High-Frequency Gains"
@@ -437,14 +489,14 @@ def describe(
         ds.attrs["comment"] = description
 
 
-def _locate(closed: ClosedLoop, flat: int) -> dict[str, Any]:
+def _locate(closed, flat: int) -> dict[str, Any]:
     """Agent (1-based) and signal name of a flat index over the concatenated group states."""
     if flat < 0:
         return {"agent": None, "signal": None}
-    for g in closed.groups:
-        size = g.idx.size * g.layout.size
+    for g, names in zip(closed.groups, closed.state_names(), strict=True):
+        size = g.idx.size * len(names)
         if flat < size:
-            row, col = divmod(flat, g.layout.size)
-            return {"agent": int(g.idx[row]) + 1, "signal": g.layout.names()[col]}
+            row, col = divmod(flat, len(names))
+            return {"agent": int(g.idx[row]) + 1, "signal": names[col]}
         flat -= size
     return {"agent": None, "signal": None}

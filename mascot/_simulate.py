@@ -12,6 +12,8 @@ from jaxtyping import ArrayLike
 
 from ._errors import DivergenceError, MascotError
 from ._network import ClosedLoop, Network
+from ._practice._field import PracticalLoop
+from ._practice._options import Actuator, Channel, SampledControl
 from ._result import SimulationResult, signals_on_grid
 from ._runtime._compile import Background
 from ._solver._base import DONE, RUNNING, STATUS_TEXT, AbstractSolver
@@ -131,7 +133,7 @@ def initial_values(
         lay, idx = g.layout, g.idx
         w = np.zeros((idx.size, lay.size))
         w[:, lay.x], w[:, lay.xi] = x0[idx], xi0[idx]
-        w[:, lay.k] = k0[idx][:, lay.known :]
+        w[:, lay.k] = k0[idx][:, [l - 1 for l in lay.k_steps]]
         w[:, lay.zeta] = zeta0[idx]
         if theta_hat0 is not None:
             th = np.asarray(theta_hat0, dtype=float)
@@ -162,6 +164,10 @@ def simulate(
     t0: float = 0.0,
     ts: ArrayLike | None = None,
     solver: AbstractSolver | None = None,
+    control: SampledControl | None = None,
+    channel: Channel | None = None,
+    actuator: Actuator | None = None,
+    seed: int = 0,
     progress: Callable[[float, float], None] | None = None,
     throw: bool = True,
 ) -> SimulationResult:
@@ -177,12 +183,20 @@ def simulate(
     - `t0`: the start of the run.
     - `ts`: the output times (default: 20 per second).
     - `solver`: an [`mascot.AbstractSolver`][] (default [`mascot.AutoSwitch`][]).
+    - `control`: a [`mascot.SampledControl`][] for a digital controller (default: the
+      continuous controller of the paper).
+    - `channel`: a [`mascot.Channel`][] between the agents (default: every agent hears its
+      neighbours' outputs continuously, exactly and at once).
+    - `actuator`: an [`mascot.Actuator`][] between each controller and its plant (default:
+      the plant gets the commanded input).
+    - `seed`: the seed of the channel's and the measurements' random draws.
     - `progress`: called as `progress(t, t1)` as the run advances.
     - `throw`: raise [`mascot.DivergenceError`][] (carrying the partial result as `.result`)
       when the run fails; else the result says so in `complete` and `message`.
 
     **Returns:** a [`mascot.SimulationResult`][]. Peaks of `|u|` and `|x|` are taken over
-    every accepted step, not only the output grid.
+    every accepted step, not only the output grid; with `control` or `channel` no step
+    crosses a sampling instant or an arrival.
     """
     solver = checked_solver(solver)
     t0, t1 = float(t0), float(t1)
@@ -190,6 +204,29 @@ def simulate(
     gam, xi0_used, closed, y0 = initial_values(
         network, x0, xi0=xi0, k0=k0, zeta0=zeta0, theta_hat0=theta_hat0
     )
+    if control is not None or channel is not None or actuator is not None:
+        if not solver.supports_events:
+            raise MascotError(
+                f"solver {type(solver).__name__} does not run control, channel or actuator "
+                "options; give an AutoSwitch or a RosenbrockW"
+            )
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise MascotError(f"seed must be an integer >= 0, got {seed!r}")
+        closed = PracticalLoop(
+            network,
+            closed,
+            control=control,
+            channel=channel,
+            actuator=actuator,
+            t0=t0,
+            seed=int(seed),
+        )
+        y0 = closed.initial_state(y0)
+    options = {
+        name: value.to_dict()
+        for name, value in (("control", control), ("channel", channel), ("actuator", actuator))
+        if value is not None
+    }
     start = time.perf_counter()
     # transfers, not JAX operations: each of those compiles a small program in a new process
     y0 = tuple(np.asarray(a, float) for a in y0)
@@ -203,11 +240,13 @@ def simulate(
     for warmup in warmups:  # work of this call: nothing is left running after it returns
         if warmup is not None:
             warmup.join()
-    return _result(network, closed, state, stats, gam, x0, xi0_used, start, solver, throw)
+    return _result(
+        network, closed, state, stats, gam, x0, xi0_used, start, solver, throw, options, t0
+    )
 
 
 def _result(
-    network, closed, state, stats, gam, x0, xi0_used, start, solver, throw
+    network, closed, state, stats, gam, x0, xi0_used, start, solver, throw, options=None, t0=0.0
 ) -> SimulationResult:
     wall = time.perf_counter() - start
     status = int(state.status)
@@ -223,6 +262,8 @@ def _result(
         xi0=xi0_used,
         wall_time=wall,
         solver=solver,
+        options=options or {},
+        t0=t0,
     )
     result.stats.update(stats)
     if status != DONE and throw:

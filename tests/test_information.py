@@ -65,3 +65,34 @@ def test_equal_neighbour_sums_give_equal_controls(loop):
     w[3, 0] -= 0.4
     u = _u(closed, (jnp.asarray(w),))
     assert u[4] == pytest.approx(u0[4], rel=1e-13, abs=1e-13)
+
+
+def test_over_a_channel_a_controller_reads_only_the_held_values(loop):
+    """With a channel, between events agent i's whole field (plant and controller) is the same
+    whatever any other agent's state is: it reads its neighbours only through the values it
+    holds, and the solvers' coupling df_i/ds_i is zero."""
+    from mascot._practice._field import PracticalLoop
+
+    network, closed, y = loop
+    for options in (
+        {"channel": mascot.Channel(0.02, delay=0.01)},
+        {"control": mascot.SampledControl(0.01)},
+        {"control": mascot.SampledControl(0.01), "channel": mascot.Channel(0.02)},
+    ):
+        field = PracticalLoop(network, closed, **options)
+        ext = field.initial_state(tuple(np.asarray(a) for a in y))
+        field = field.given(field.initial_events(0.0, ext))
+        t = jnp.asarray(1.3)
+        f0, u0 = field.rhs_and_control(t, tuple(map(jnp.asarray, ext)))
+        f0 = np.asarray(f0[0])
+        rng = np.random.default_rng(2)
+        for i in range(network.n):
+            others = [j for j in range(network.n) if j != i]
+            w2 = ext[0].copy()
+            w2[others] += rng.normal(scale=3.0, size=(len(others), w2.shape[1]))
+            f, _ = field.rhs_and_control(t, (jnp.asarray(w2),))
+            f = np.asarray(f[0])
+            assert np.array_equal(f[i], f0[i]), f"{list(options)}: agent {i + 1} saw others"
+            assert not np.array_equal(f[others], f0[others])
+        *_, f_s = field.linearise(t, tuple(map(jnp.asarray, ext)))
+        assert np.all(np.asarray(f_s[0]) == 0.0)
