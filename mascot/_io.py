@@ -374,14 +374,8 @@ def write_results(
     complete = bool(complete)
     text = _metrics_text(metrics, complete)
     path = check_output_dir(out, force=force)
-    parent = path.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    _remove_leftovers(parent, path.name)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-{os.getpid()}-", dir=parent))
-    try:
-        from ._version import __version__
 
-        (tmp / MARKER).write_text(f"written by mascot {__version__}\n", encoding="utf-8")
+    def fill(tmp: Path) -> None:
         _write_dataset(dataset, tmp / TRAJECTORY, complete)
         (tmp / METRICS).write_text(text, encoding="utf-8")
         (tmp / SCENARIO).write_text(scenario_text, encoding="utf-8")
@@ -389,6 +383,36 @@ def write_results(
             # the figures use constrained layout: no second "tight" drawing pass needed
             for fmt in formats:
                 fig.savefig(tmp / f"{name}.{fmt}", dpi=dpi)
+
+    return write_folder(path, fill, force=force)
+
+
+def write_folder(
+    path: Path, fill: Callable[[Path], None], *, force: bool, what: str = "results"
+) -> Path:
+    """Write the output folder `path` (checked by `check_output_dir`) atomically.
+
+    **Arguments:**
+
+    - `path`: the folder.
+    - `fill`: writes the folder's files into the temporary folder it is given, beside
+      `path`; the marker file is there already.
+    - `force`: replace a folder mascot wrote.
+    - `what`: what the folder holds, for the message when the final move fails.
+
+    **Returns:** `path`. The temporary folder is moved into place once every file is
+    complete and synced; on any failure (or an interruption) it is removed and `path` is
+    left as it was.
+    """
+    from ._version import __version__
+
+    parent = path.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    _remove_leftovers(parent, path.name)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-{os.getpid()}-", dir=parent))
+    try:
+        (tmp / MARKER).write_text(f"written by mascot {__version__}\n", encoding="utf-8")
+        fill(tmp)
         _apply_umask(tmp)
         for file in tmp.iterdir():
             _fsync(file)
@@ -399,7 +423,7 @@ def write_results(
             raise
         except OSError as error:
             raise OutputDirError(
-                f"could not move the results into out={str(path)!r} (did something else "
+                f"could not move the {what} into out={str(path)!r} (did something else "
                 f"write there meanwhile?): {error}"
             ) from error
     except BaseException:

@@ -21,7 +21,7 @@ import sys
 import threading
 
 from .._keypath import escape
-from . import _docs, _ensemble, _export, _report, _run, _scenario_file, _sweep
+from . import _compare, _docs, _ensemble, _export, _report, _run, _scenario_file, _sweep
 from ._common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED
 
 __all__ = ["entry", "main"]
@@ -56,7 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"mascot {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-    for module in (_run, _scenario_file, _ensemble, _docs, _report, _sweep, _export):
+    for module in (_run, _scenario_file, _ensemble, _docs, _report, _sweep, _export, _compare):
         module.add_parsers(sub)
     return p
 

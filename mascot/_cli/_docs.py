@@ -12,6 +12,7 @@ from ._common import EXIT_OK
 DOCUMENTS = {
     "scenario": "scenario.md",
     "outputs": "outputs.md",
+    "compare": "compare.md",
     "sweep": "sweep.md",
     "algorithm": "algorithm.md",
     "design": "design.md",
