@@ -503,7 +503,7 @@ def test_the_shipped_scenarios_are_far_inside_the_limits(name):
 
     resolved = resolve_scenario(tomllib.loads(example_text(name)), source=name)
     assert resolved.m < MAX_ORDER
-    states = ode_states(resolved.m, resolved.dims, len(resolved.design.known_gains))
+    states = ode_states(resolved.m, resolved.dims, resolved.design)
     assert states * expected_steps(resolved.t1, resolved.solver.max_steps) <= MAX_WORK / 100
 
 

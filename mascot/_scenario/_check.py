@@ -1,7 +1,8 @@
 """`mascot check`: what a scenario describes and which of the paper's assumptions hold,
 without simulating.
 
-The report names each condition by the paper's own label: Assumption 1 (nonzero high-frequency
+The report says what the `[control]`, `[channel]` and `[actuator]` tables will do, one line
+each, and names each condition by the paper's own label: Assumption 1 (nonzero high-frequency
 gains, bounded disturbances), the spanning-tree condition of Theorem 1, the root condition on
 `lambda` of eq. (2) and the conditions on `epsilon` stated after eq. (5).
 """
@@ -22,6 +23,7 @@ from .._reference import format_roots, polynomial_text
 from ._assumptions import ASSUMPTION_1, EPSILON, LAMBDA_ROOTS, THEOREM_1, Finding
 from ._load import resolve_scenario
 from ._models import ResolvedModels
+from ._practice_table import Practice, practice_lines
 from ._resolved import ResolvedScenario
 from ._toml import read_document
 
@@ -98,6 +100,9 @@ def check_document(data: Mapping[str, Any], *, source: str = "<scenario>") -> Ch
         f"t1 = {_num(r.t1)} s, {r.ts.size} output times, {r.solver.label}, "
         f"rtol = {r.solver.rtol:g}, atol = {r.solver.atol:g}, max_steps = {r.solver.max_steps}",
     )
+    practice = Practice(r.control, r.channel, r.actuator)
+    for label, text in practice_lines(practice, r.t1, r.topology):
+        row(label, text)
     _gain_lines(r, lines)
     warnings = list(r.warnings) + _no_effect(r)
     lines.append("assumptions")

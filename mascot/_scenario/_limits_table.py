@@ -8,6 +8,8 @@ the file may raise.
   (`expected_steps`: `STEPS_PER_SECOND` per simulated second of `t1`, at most
   `solver.max_steps`), in state-steps.
 - `max_output_times`, `max_output_gib`: the largest output grid (see `[output]`).
+- `max_events`: the most sampling instants of `[control]` and sending instants of
+  `[channel]` (`t1 / period` each): the integrator stops at every one.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ STEPS_PER_SECOND = 1000
 MAX_WORK = 10**11
 MAX_OUTPUT_TIMES = 1_000_000
 MAX_OUTPUT_GIB = 2.0
+# Each instant stops and restarts the integrator (a few steps at least): 10^7 of them is hours.
+MAX_EVENTS = 10**7
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,6 +40,7 @@ class Limits:
     max_work: float = MAX_WORK
     max_output_times: int = MAX_OUTPUT_TIMES
     max_output_gib: float = MAX_OUTPUT_GIB
+    max_events: float = MAX_EVENTS
 
 
 def read_limits(ctx: _Ctx, data) -> Limits:

@@ -2,7 +2,7 @@
 
 Top-level keys (docs/scenario.md documents every key): `name`, `description`, `t1`, `seed`,
 `constants` and the tables `[output]`, `[solver]`, `[graph]`, `[agents]`, `[design]`,
-`[initial]`.
+`[initial]`, `[control]`, `[channel]`, `[actuator]`, `[limits]`.
 
 Loading happens in two stages. `resolve_scenario` validates the document (every error names
 the file, the key path, the value received and what would be valid, in one line) and evaluates
@@ -35,6 +35,7 @@ from ._initial_table import read_initial
 from ._limits_table import check_order, check_work, read_limits
 from ._models import evaluate_constants
 from ._output_table import ode_states, read_output
+from ._practice_table import read_practice
 from ._resolved import ResolvedScenario
 from ._scenario import Scenario
 from ._toml import TOP_LEVEL, parse_text, read_document
@@ -137,7 +138,7 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     spec["initial"]["x0"] = x0.tolist()
     spec["initial"]["xi0"] = xi0.tolist()
 
-    states = ode_states(m, dims, len(design.known_gains))
+    states = ode_states(m, dims, design)
     ts, spec["output"] = read_output(
         ctx,
         data,
@@ -149,9 +150,11 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
         max_bytes=limits.max_output_gib * 1024**3,
     )
     solver = _solver(ctx, data)
+    practice = read_practice(ctx, data, t1, topology, limits, solver)
     check_work(ctx, states, t1, solver.max_steps, limits)
     spec["name"] = name
     spec["solver"] = solver.to_dict()
+    spec.update(practice.tables())
     return ResolvedScenario(
         source=source,
         name=name,
@@ -174,6 +177,9 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
         draws=draws,
         failures=failures,
         warnings=warnings,
+        control=practice.control,
+        channel=practice.channel,
+        actuator=practice.actuator,
     )
 
 

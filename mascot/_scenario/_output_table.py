@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 
-from .._design._layout import StateLayout
 from .._errors import MascotError
 from .._simulate import output_grid
 from ._context import _Ctx, _number, _table, _unknown, _vector
@@ -19,11 +18,11 @@ MAX_OUTPUT_POINTS = 1_000_000
 MAX_OUTPUT_BYTES = 2 * 1024**3
 
 
-def ode_states(m: int, dims: np.ndarray, known: int) -> int:
-    """The number of ODE states of a network of order `m` with `dim(theta_i)` `dims` and
-    `known` known-gain steps (the sum of every agent's `StateLayout.size`)."""
+def ode_states(m: int, dims: np.ndarray, design) -> int:
+    """The number of ODE states of a network of order `m` with `dim(theta_i)` `dims` under
+    `design` (the sum of every agent's `StateLayout.size`)."""
     p, count = np.unique(dims, return_counts=True)
-    sizes = [StateLayout(m=m, p=int(q), known=known).size for q in p]
+    sizes = [design.layout(m, int(q)).size for q in p]
     return int(np.dot(sizes, count))
 
 

@@ -12,6 +12,7 @@ from .._design._constants import BacksteppingDesign
 from .._errors import MascotError, ScenarioError
 from .._graph import Topology
 from .._network import Network
+from .._practice._options import Actuator, Channel, SampledControl
 from .._reference import ReferenceGenerator, gamma_values
 from .._solver._base import AbstractSolver
 from ._assumptions import LABELS, Finding
@@ -23,7 +24,9 @@ from ._scenario import Scenario
 @dataclasses.dataclass
 class ResolvedScenario:
     """A validated, evaluated scenario document; `build` makes the [`mascot.Scenario`][].
-    `failures` lists the assumptions that do not hold, `warnings` what looks doubtful."""
+    `failures` lists the assumptions that do not hold, `warnings` what looks doubtful;
+    `control`, `channel` and `actuator` are the options of the file's tables of those names
+    (None where it has none)."""
 
     source: str
     name: str
@@ -46,6 +49,9 @@ class ResolvedScenario:
     draws: dict[str, Any]
     failures: list[Finding]
     warnings: list[Finding]
+    control: SampledControl | None = None
+    channel: Channel | None = None
+    actuator: Actuator | None = None
 
     @property
     def ok(self) -> bool:
@@ -78,7 +84,7 @@ class ResolvedScenario:
 
     def ode_states(self) -> int:
         """The number of ODE states of the closed loop."""
-        return ode_states(self.m, self.dims, len(self.design.known_gains))
+        return ode_states(self.m, self.dims, self.design)
 
     def build(self) -> Scenario:
         """The [`mascot.Scenario`][] (raises ScenarioError if an assumption fails)."""
@@ -103,4 +109,7 @@ class ResolvedScenario:
             draws=self.draws,
             spec=self.spec,
             description=self.description,
+            control=self.control,
+            channel=self.channel,
+            actuator=self.actuator,
         )

@@ -89,6 +89,10 @@ EXAMPLES = (
     "third_order",
     "random_network",
     "leader_star",
+    "example1_baseline",
+    "example2_baseline",
+    "example1_rudder",
+    "example2_network",
 )
 DEFAULT_TEMPLATE = "custom"
 

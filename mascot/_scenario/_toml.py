@@ -32,6 +32,9 @@ TOP_LEVEL = (
     "agents",
     "design",
     "initial",
+    "control",
+    "channel",
+    "actuator",
     "limits",
 )
 

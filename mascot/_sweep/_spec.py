@@ -384,6 +384,7 @@ def _validate(src, axes, grid, points, documents, members) -> None:
     """Resolve every point's document (validation, no simulation); a grid's axis values are
     first checked one at a time so that the message names the value."""
     from .._scenario._load import resolve_scenario
+    from .._scenario._members import refuse_ensemble
     from .._scenario._overrides import apply_overrides
 
     if grid:
@@ -399,6 +400,7 @@ def _validate(src, axes, grid, points, documents, members) -> None:
         if key in seen:
             continue
         seen.add(key)
+        refuse_ensemble(doc, source=f"{src}: point ({_describe(point)})")
         resolve_scenario(doc, source=f"{src}: point ({_describe(point)})")
     if members is not None:
         init = documents[0].get("initial", {})
