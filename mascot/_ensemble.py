@@ -19,9 +19,10 @@ from ._ensemble_pool import Pool, run_pool
 from ._ensemble_result import EnsembleResult
 from ._errors import MascotError
 from ._network import ClosedLoop, Network
+from ._practice._options import Actuator, Channel, SampledControl
 from ._result import SimulationResult
 from ._runtime._xla import client_threads
-from ._simulate import checked_solver, initial_values, output_grid
+from ._simulate import check_seed, checked_solver, initial_values, output_grid, practical_loop
 from ._solver._base import DONE, RUNNING, AbstractSolver
 from ._solver._state import host_initial_state
 
@@ -79,6 +80,10 @@ def simulate_ensemble(
     t0: float = 0.0,
     ts: ArrayLike | None = None,
     solver: AbstractSolver | None = None,
+    control: SampledControl | None = None,
+    channel: Channel | None = None,
+    actuator: Actuator | None = None,
+    seed: int | Sequence[int] = 0,
     batch: int = BATCH,
     workers: int | None = None,
     progress: Callable[[float, float], None] | None = None,
@@ -96,6 +101,11 @@ def simulate_ensemble(
     - `xi0`: the reference generators' initial states, shaped like `x0` (default `x0`).
     - `t0`, `ts`: as for [`mascot.simulate`][].
     - `solver`: a solver that supports ensembles (default [`mascot.AutoSwitch`][]).
+    - `control`, `channel`, `actuator`: the practical conditions of every member, as for
+      [`mascot.simulate`][].
+    - `seed`: the seed of the members' random draws (channel, measurement noise): one
+      integer (member `b`, from 0, draws from the key of `seed` folded with `b`) or one
+      integer per member (member `b` draws as `simulate(..., seed=seed[b])` would).
     - `batch`: the members a worker advances together, vectorised.
     - `workers`: the worker threads (default: as many as the CPU client runs calls on at
       once, `PJRT_NPROC`; mascot's default for a library process is 1 and the
@@ -151,11 +161,30 @@ def simulate_ensemble(
         states.append(tuple(np.asarray(a, float) for a in y0))
         gammas.append(gam)
         xi0_used.append(xi_b)
-    base = closed_by_net[id(nets[0])]
+    base, options = practical_loop(
+        nets[0],
+        closed_by_net[id(nets[0])],
+        solver,
+        control=control,
+        channel=channel,
+        actuator=actuator,
+        t0=t0,
+        seed=0,
+    )
+    events = [()] * B
+    if options:
+        states = [base.initial_state(y) for y in states]
+        events = [
+            base.initial_events(t0, y, key=k)
+            for y, k in zip(states, member_keys(seed, B), strict=True)
+        ]
     batched_groups = stack(groups)
     start = time.perf_counter()
     stiff = solver.starts_stiff
-    one = [host_initial_state(base.layouts, t0, y, grid, stiff=stiff) for y in states]
+    one = [
+        host_initial_state(base.layouts, t0, y, grid, stiff=stiff, events=ev)
+        for y, ev in zip(states, events, strict=True)
+    ]
     state = jax.tree.map(lambda *rows: np.stack(rows), *one)
     workers = min(workers or client_threads(), B)
     # a switching solver: the members start with explicit steps
@@ -181,9 +210,23 @@ def simulate_ensemble(
                 xi0=xi0_used[b],
                 wall_time=wall,
                 solver=solver,
+                options=options,
+                t0=t0,
             )
         )
     return EnsembleResult(members=tuple(results), wall_time=wall)
+
+
+def member_keys(seed: int | Sequence[int], members: int) -> list[np.ndarray]:
+    """The random key of each member: of `seed` folded with the member's index, or of the
+    member's own seed."""
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        key = jax.random.PRNGKey(check_seed(seed))
+        return [np.asarray(jax.random.fold_in(key, b)) for b in range(members)]
+    seeds = list(seed) if isinstance(seed, Sequence) else None
+    if seeds is None or len(seeds) != members:
+        raise MascotError(f"seed must be an integer or {members} integers (one per member)")
+    return [np.asarray(jax.random.PRNGKey(check_seed(s))) for s in seeds]
 
 
 __all__ = ["simulate_ensemble", "EnsembleResult"]

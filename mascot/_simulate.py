@@ -152,6 +152,28 @@ def initial_values(
     return gam, xi0, closed, tuple(states)
 
 
+def check_seed(seed) -> int:
+    """`seed` if it is an integer in `[0, 2**63)`, else a `MascotError`."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
+        raise MascotError(f"seed must be an integer in [0, 2**63), got {seed!r}")
+    return int(seed)
+
+
+def practical_loop(network, closed, solver, *, control, channel, actuator, t0, seed):
+    """`(field, options)`: the closed loop under the practical conditions given (a
+    `PracticalLoop`; `closed` itself without any) and their tables (`to_dict`, by name)."""
+    given = {"control": control, "channel": channel, "actuator": actuator}
+    if all(value is None for value in given.values()):
+        return closed, {}
+    field = PracticalLoop(network, closed, **given, t0=t0, seed=check_seed(seed))
+    if not solver.supports_events:
+        raise MascotError(
+            f"solver {type(solver).__name__} does not run control, channel or actuator "
+            "options; give an AutoSwitch or a RosenbrockW"
+        )
+    return field, {name: value.to_dict() for name, value in given.items() if value is not None}
+
+
 def simulate(
     network: Network,
     t1: float,
@@ -204,29 +226,18 @@ def simulate(
     gam, xi0_used, closed, y0 = initial_values(
         network, x0, xi0=xi0, k0=k0, zeta0=zeta0, theta_hat0=theta_hat0
     )
-    if control is not None or channel is not None or actuator is not None:
-        if not solver.supports_events:
-            raise MascotError(
-                f"solver {type(solver).__name__} does not run control, channel or actuator "
-                "options; give an AutoSwitch or a RosenbrockW"
-            )
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-            raise MascotError(f"seed must be an integer >= 0, got {seed!r}")
-        closed = PracticalLoop(
-            network,
-            closed,
-            control=control,
-            channel=channel,
-            actuator=actuator,
-            t0=t0,
-            seed=int(seed),
-        )
+    closed, options = practical_loop(
+        network,
+        closed,
+        solver,
+        control=control,
+        channel=channel,
+        actuator=actuator,
+        t0=t0,
+        seed=seed,
+    )
+    if options:
         y0 = closed.initial_state(y0)
-    options = {
-        name: value.to_dict()
-        for name, value in (("control", control), ("channel", channel), ("actuator", actuator))
-        if value is not None
-    }
     start = time.perf_counter()
     # transfers, not JAX operations: each of those compiles a small program in a new process
     y0 = tuple(np.asarray(a, float) for a in y0)

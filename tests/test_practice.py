@@ -268,7 +268,7 @@ def test_bad_options_are_refused_in_one_line(star):
         _run(star, 1.0, control=0.01)
     with pytest.raises(mascot.MascotError, match="edge_delays\\[0\\]: 3 -> 2 is not an edge"):
         _run(star, 1.0, channel=mascot.Channel(0.01, edge_delays=[[3, 2, 0.1]]))
-    with pytest.raises(mascot.MascotError, match="seed must be an integer"):
+    with pytest.raises(mascot.MascotError, match="seed must be an integer in"):
         _run(star, 1.0, channel=mascot.Channel(0.01), seed=-1)
     with pytest.raises(mascot.MascotError, match="period: must be > 0"):
         mascot.SampledControl(0.0)
@@ -276,3 +276,41 @@ def test_bad_options_are_refused_in_one_line(star):
         mascot.Channel(0.01, loss=1.0)
     with pytest.raises(mascot.MascotError, match="rate: needs time_constant"):
         mascot.Actuator(rate=1.0)
+
+
+def test_an_ensemble_member_is_the_single_run_with_its_seed(star):
+    rng = np.random.default_rng(0)
+    x0s = np.stack([star.x0 + 0.2 * rng.normal(size=star.x0.shape) for _ in range(3)])
+    kw = dict(
+        control=mascot.SampledControl(0.01),
+        channel=mascot.Channel(0.02, delay=0.03, loss=0.1, noise=1e-3),
+        actuator=mascot.Actuator(limit=3.0),
+    )
+    ens = mascot.simulate_ensemble(star.network, 1.0, x0s, xi0=x0s, seed=[5, 6, 7], **kw)
+    assert "u_c" in ens.to_xarray()
+    for b, member in enumerate(ens.members):
+        single = mascot.simulate(star.network, 1.0, x0s[b], xi0=x0s[b], seed=5 + b, **kw)
+        assert member.stats["steps"] == single.stats["steps"]
+        np.testing.assert_allclose(member.x, single.x, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(member.events.lost, single.events.lost)
+    with pytest.raises(mascot.MascotError, match="seed must be an integer or 3 integers"):
+        mascot.simulate_ensemble(star.network, 1.0, x0s, seed=[1, 2], **kw)
+
+
+def test_a_sweep_point_runs_under_its_tables():
+    """A sweep's task runs its points with their scenario's tables: a point without members
+    is the `mascot run` of its scenario."""
+    import tomllib
+
+    from mascot._sweep._task import run_task
+
+    doc = tomllib.loads(open("scenarios/leader_star.toml").read())
+    doc["t1"] = 1.0
+    doc["channel"] = {"period": 0.02, "delay": 0.04, "loss": 0.2}
+    doc["control"] = {"period": 0.01}
+    out = run_task([0], [doc], members=None, seed=0, metrics=("final_spread",), source="s")
+    (point,) = out["points"]
+    assert point["failed"] is None, point
+    sc = mascot.scenario_from_dict(doc)
+    run = sc.simulate()
+    assert point["final_spread"] == [pytest.approx(mascot.metrics(run).final_spread, rel=1e-12)]

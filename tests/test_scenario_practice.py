@@ -17,9 +17,7 @@ from mascot._practice._options import Actuator, Channel, SampledControl
 from mascot._scenario import _scenario as scenario_module
 from mascot._scenario._check import check_document
 from mascot._scenario._members import (
-    NOT_IN_ENSEMBLES,
     draw_initial_values,
-    refuse_ensemble,
     scenario_members,
 )
 
@@ -259,50 +257,44 @@ RANDOM = FULL.replace("t1 = 1.0", "t1 = 1.0\nseed = 3").replace(
 )
 
 
-@pytest.mark.parametrize("table", ["control", "channel", "actuator"])
-def test_ensemble_refuses_the_tables_with_one_line(table, tmp_path, capsys):
-    text = RANDOM
-    for other in ("control", "channel", "actuator"):
-        if other != table:  # keep only `table`
-            start = text.index(f"[{other}]")
-            end = text.find("\n[", start + 1)
-            text = text[:start] + (text[end + 1 :] if end >= 0 else "")
-    assert f"[{table}]" in text
+def test_an_ensemble_runs_every_member_under_the_tables(tmp_path, capsys):
+    """`mascot ensemble` on a file with the three tables: each member is the run
+    `mascot.simulate_ensemble` gives with the file's options and the command's seed."""
     folder = tmp_path / "in"
     folder.mkdir()
-    path = write(folder, text)
+    path = write(folder, RANDOM)
     out = tmp_path / "out"
-    code, stdout, stderr = run_cli(["ensemble", path, "--members", "3", "--out", out], capsys)
-    assert code == 2
-    lines = stderr.strip().splitlines()
-    assert lines == [f"mascot: error: {path}: {table}: {NOT_IN_ENSEMBLES}"], stderr
-    assert "[control], [channel] and [actuator] run with mascot run" in lines[0]
-    assert "ensembles of them are not supported" in lines[0]
-    assert stdout == "" and "Traceback" not in stderr
-    assert not out.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
-    assert sorted(p.name for p in folder.iterdir()) == ["scenario.toml"]
+    code, stdout, stderr = run_cli(
+        ["ensemble", path, "--members", "2", "--seed", "4", "--out", out, "--quiet"], capsys
+    )
+    assert code in (0, 3), stderr
+    ds, _ = mascot.read_results(out)
+    assert ds["u_c"].dims == ("member", "time", "agent")
+    scenario, x0s, xi0s = scenario_members(path, members=2, seed=4)
+    assert scenario.control is not None and scenario.channel is not None
+    direct = mascot.simulate_ensemble(
+        scenario.network,
+        scenario.t1,
+        x0s,
+        xi0=xi0s,
+        ts=scenario.ts,
+        solver=scenario.solver,
+        control=scenario.control,
+        channel=scenario.channel,
+        actuator=scenario.actuator,
+        seed=4,
+    )
+    for b, run in enumerate(direct.members):
+        got = ds["x"].isel(member=b).values[: run.ts.size]
+        np.testing.assert_allclose(got, run.x, rtol=0, atol=1e-12)
 
 
-def test_scenario_members_and_member_draws_refuse_the_tables(tmp_path):
-    path = write(tmp_path, RANDOM)
-    with pytest.raises(ScenarioError, match=r"scenario\.toml: control: \[control\], \[channel\]"):
-        scenario_members(path, members=2)
+def test_member_draws_keep_the_tables(tmp_path):
     data = tomllib.loads(RANDOM)
-    ideal = {k: v for k, v in data.items() if k not in ("control", "channel", "actuator")}
-    scenario = mascot.scenario_from_dict(ideal)
-    rngs = [np.random.default_rng(1)]
-    with pytest.raises(ScenarioError, match=r"^pt: control: .*ensembles of them"):
-        draw_initial_values(data, scenario, rngs, source="pt")
-    x0s, _ = draw_initial_values(ideal, scenario, rngs, source="pt")
+    scenario = mascot.scenario_from_dict(data)
+    x0s, _ = draw_initial_values(data, scenario, [np.random.default_rng(1)], source="pt")
     assert x0s.shape == (1, 3, 2)
-
-
-def test_refuse_ensemble_names_the_first_table():
-    refuse_ensemble({"t1": 1.0}, source="s")  # nothing to refuse
-    with pytest.raises(ScenarioError) as info:
-        refuse_ensemble({"actuator": {}, "channel": {}}, source="sweep.toml: point 3")
-    assert str(info.value) == f"sweep.toml: point 3: channel: {NOT_IN_ENSEMBLES}"
+    assert scenario.actuator is not None
 
 
 # -- a run (once mascot.simulate takes the options) ----------------------------------------

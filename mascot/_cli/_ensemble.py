@@ -84,6 +84,10 @@ def cmd_ensemble(args) -> int:
             xi0=xi0s,
             ts=scenario.ts,
             solver=scenario.solver,
+            control=scenario.control,
+            channel=scenario.channel,
+            actuator=scenario.actuator,
+            seed=args.seed,
             progress=progress,
         )
     finally:

@@ -30,6 +30,7 @@ class Events(eqx.Module):
     - `heard`: per agent, `sum_j a_ij` of its received values.
     - `sent`: per agent, the values of its last messages (a ring of `slots`).
     - `delivered`, `lost`: per edge, the messages delivered and lost so far.
+    - `key`: the run's random key (each member of an ensemble has its own).
     """
 
     sample: Int[Array, ""]
@@ -40,10 +41,12 @@ class Events(eqx.Module):
     sent: Float[Array, "n B"]
     delivered: Int[Array, " E"]
     lost: Int[Array, " E"]
+    key: Array
 
 
-def initial_events(y0_out: np.ndarray, senders, receivers, weights, slots: int) -> Events:
-    """The discrete state at the start: every receiver holds its neighbour's initial output."""
+def initial_events(y0_out: np.ndarray, senders, receivers, weights, slots: int, key=None) -> Events:
+    """The discrete state at the start: every receiver holds its neighbour's initial output;
+    `key` is the run's random key (a NumPy array)."""
     y0_out = np.asarray(y0_out, float)
     received = y0_out[np.asarray(senders, int)]
     heard = np.zeros_like(y0_out)
@@ -59,6 +62,7 @@ def initial_events(y0_out: np.ndarray, senders, receivers, weights, slots: int) 
         sent=np.zeros((y0_out.shape[0], slots)),
         delivered=count.copy(),
         lost=count.copy(),
+        key=np.zeros(2, np.uint32) if key is None else np.asarray(key),
     )
 
 
@@ -87,17 +91,18 @@ def send(flags, num, ev: Events, outputs, due) -> Events:
     return eqx.tree_at(lambda e: (e.sent, e.send), ev, (sent, ev.send + due))
 
 
-def arrive(flags, num, key, ev: Events, arriving, senders, receivers, weights, n: int) -> Events:
+def arrive(flags, num, ev: Events, arriving, senders, receivers, weights, n: int) -> Events:
     """The messages `arriving` (per edge) are lost or received, with noise."""
     index = ev.arrive
     if flags.lossy:
-        lost = arriving & (edge_draws(key, LOSS, index, normal=False) < num.loss)
+        lost = arriving & (edge_draws(ev.key, LOSS, index, normal=False) < num.loss)
     else:
         lost = jnp.zeros_like(arriving)
     got = arriving & ~lost
     value = ev.sent[senders, index % ev.sent.shape[1]]
     if flags.channel_noise:
-        value = value + num.channel_noise * edge_draws(key, CHANNEL_NOISE, index, normal=True)
+        noise = edge_draws(ev.key, CHANNEL_NOISE, index, normal=True)
+        value = value + num.channel_noise * noise
     received = jnp.where(got, value, ev.received)
     heard = jax.ops.segment_sum(weights * received, receivers, num_segments=n)
     return eqx.tree_at(

@@ -20,7 +20,7 @@ from jaxtyping import Array
 from .._errors import MascotError
 from .._groups import group_field, group_linearise
 from .._runtime._once import once
-from .._solver._field import EVENT_TOLERANCE, AbstractField
+from .._solver._field import EVENT_TOLERANCE, AbstractField, AbstractWrappedField
 from ._agent_field import (
     Flags,
     HeldColumns,
@@ -35,7 +35,7 @@ from ._events import MEASUREMENT_NOISE, Events, arrive, draws, initial_events, s
 from ._options import Actuator, Channel, SampledControl
 
 
-class PracticalLoop(AbstractField):
+class PracticalLoop(AbstractWrappedField):
     """The closed loop of `inner` (a `ClosedLoop`) under `control`, `channel` and
     `actuator` (each None for the ideal part), from `t0`, with random draws from `seed`.
     Each agent's state is its ideal state followed by its held values (`HeldColumns`). The
@@ -104,14 +104,6 @@ class PracticalLoop(AbstractField):
         return self.inner.design
 
     @property
-    def n(self) -> int:
-        return self.inner.n
-
-    @property
-    def layouts(self) -> tuple:
-        return self.inner.layouts
-
-    @property
     def commands(self) -> bool:
         return True
 
@@ -157,9 +149,13 @@ class PracticalLoop(AbstractField):
     def has_events(self) -> bool:
         return self.flags.sampled or self.flags.received
 
-    def initial_events(self, t0, y0) -> Events:
+    def initial_events(self, t0, y0, key=None) -> Events:
+        """The discrete state at `t0`; `key` (default: the key of the field's seed) is the
+        run's random key."""
+        key = self.key if key is None else key
+        out = self._outputs0(y0)
         return initial_events(
-            self._outputs0(y0), self.senders, self.receivers, self.weights, self.slots
+            out, self.senders, self.receivers, self.weights, self.slots, np.asarray(key)
         )
 
     def given(self, events) -> PracticalLoop:
@@ -187,7 +183,6 @@ class PracticalLoop(AbstractField):
             ev = arrive(
                 self.flags,
                 self.num,
-                self.key,
                 ev,
                 arriving,
                 self.senders,
@@ -216,7 +211,7 @@ class PracticalLoop(AbstractField):
             [w[:, : lay.m] for w, lay in zip(y, self.inner.layouts, strict=True)]
         )
         if self.flags.measurement_noise:
-            noise = draws(self.key, MEASUREMENT_NOISE, ev.sample, x.shape, True)
+            noise = draws(ev.key, MEASUREMENT_NOISE, ev.sample, x.shape, True)
             x = x + num.measurement_noise * noise
         s = ev.heard if self.flags.received else self.inner.neighbour_sum(self.inner.outputs(y))
         xs, ss = self.inner.gather(x), self.inner.gather(s)
@@ -285,31 +280,13 @@ class PracticalLoop(AbstractField):
             u.append(b)
         return tuple(u_c), tuple(u)
 
-    # -- the coupling, as the inner loop's --------------------------------------------------
-
-    def neighbour_sum(self, z):
-        return self.inner.neighbour_sum(z)
-
-    def adjacency(self):
-        return self.inner.adjacency()
-
-    def scatter(self, per_group, axis: int = 0):
-        return self.inner.scatter(per_group, axis)
-
-    def gather(self, z):
-        return self.inner.gather(z)
+    # -- the members of an ensemble ------------------------------------------------------------
 
     def with_groups(self, groups) -> PracticalLoop:
         return eqx.tree_at(lambda f: f.inner, self, self.inner.with_groups(groups))
 
     def subset(self, idx, links):
         raise MascotError("a run with control, channel or actuator options is not divided")
-
-    def dense_links(self, k: int) -> bool:
-        return self.inner.dense_links(k)
-
-    def edges(self):
-        return self.inner.edges()
 
 
 __all__ = ["PracticalLoop"]

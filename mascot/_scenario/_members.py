@@ -1,8 +1,6 @@
 """Ensemble members of a scenario file: the network, horizon and solver of the file, with the
 random initial values it declares (`{uniform = [low, high]}`) drawn again for every member.
-
-A file with a `[control]`, `[channel]` or `[actuator]` table is refused (`refuse_ensemble`):
-those run with `mascot run` only.
+Its `[control]`, `[channel]` and `[actuator]` apply to every member.
 """
 
 from __future__ import annotations
@@ -13,38 +11,16 @@ from typing import Any
 import numpy as np
 
 from .._errors import ScenarioError
-from .._keypath import escape
 from ._context import _Ctx, _draw
 from ._initial_table import initial_x0
 from ._limits_table import check_work, read_limits
 from ._load import scenario_from_dict
 from ._models import evaluate_constants
 from ._output_table import ode_states
-from ._practice_table import PRACTICE_TABLES
 from ._scenario import Scenario
 from ._toml import read_document
 
 MAX_MEMBERS = 1_000_000
-NOT_IN_ENSEMBLES = (
-    "[control], [channel] and [actuator] run with mascot run; ensembles of them are not supported"
-)
-
-
-def refuse_ensemble(data: Any, *, source: str) -> None:
-    """Raises ScenarioError `"{source}: {table}: ..."` (one line) when the scenario document
-    `data` has a `[control]`, `[channel]` or `[actuator]` table: the ensembles (and the
-    sweeps, whose points run as ensembles) simulate the ideal loop only.
-
-    **Arguments:**
-
-    - `data`: the scenario document (the parsed TOML, overrides applied).
-    - `source`: the name in front of the message (a file name).
-    """
-    if not isinstance(data, dict):
-        return
-    given = [name for name in PRACTICE_TABLES if name in data]
-    if given:
-        raise ScenarioError(f"{escape(source)}: {given[0]}: {NOT_IN_ENSEMBLES}")
 
 
 def member_rng(seed: int, member: int) -> np.random.Generator:
@@ -70,7 +46,6 @@ def scenario_members(
     data, _ = read_document(path)
     source = str(path)
     scenario = scenario_from_dict(data, source=source)
-    refuse_ensemble(data, source=source)
     ctx = _Ctx(source)
     init: dict[str, Any] = data["initial"]
     xi_spec = init.get("xi0", "x0")
@@ -104,7 +79,6 @@ def draw_initial_values(
     - `rngs`: one random stream per run.
     - `source`: the name in front of error messages.
     """
-    refuse_ensemble(data, source=source)
     ctx = _Ctx(source)
     init: dict[str, Any] = data["initial"]
     xi_spec = init.get("xi0", "x0")
@@ -126,9 +100,7 @@ def draw_initial_values(
 
 
 __all__ = [
-    "NOT_IN_ENSEMBLES",
     "draw_initial_values",
     "member_rng",
-    "refuse_ensemble",
     "scenario_members",
 ]

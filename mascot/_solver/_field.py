@@ -162,6 +162,40 @@ class AbstractField(eqx.Module):
         return self.gather(self.neighbour_sum(self.outputs(y)))
 
 
+class AbstractWrappedField(AbstractField):
+    """A field that changes what `inner` computes and keeps its agents, groups and coupling:
+    the number of agents, the layouts, the neighbour sums, the adjacency, `scatter`,
+    `gather`, `dense_links` and `edges` are the inner field's."""
+
+    inner: AbstractVar[AbstractField]
+
+    @property
+    def n(self) -> int:
+        return self.inner.n
+
+    @property
+    def layouts(self) -> tuple:
+        return self.inner.layouts
+
+    def neighbour_sum(self, z):
+        return self.inner.neighbour_sum(z)
+
+    def adjacency(self):
+        return self.inner.adjacency()
+
+    def scatter(self, per_group, axis: int = 0):
+        return self.inner.scatter(per_group, axis)
+
+    def gather(self, z):
+        return self.inner.gather(z)
+
+    def dense_links(self, k: int) -> bool:
+        return self.inner.dense_links(k)
+
+    def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.inner.edges()
+
+
 @eqx.filter_jit
 def field(problem: AbstractField, t, y):
     """`(f(t, y), u)`: the vector field and every agent's control, per group."""
@@ -178,4 +212,4 @@ def coincide(a, b) -> Array:
 # Event times closer than this (relative to max(1, |t|)) are one instant.
 EVENT_TOLERANCE = 1e-12
 
-__all__ = ["EVENT_TOLERANCE", "AbstractField", "coincide", "field"]
+__all__ = ["EVENT_TOLERANCE", "AbstractField", "AbstractWrappedField", "coincide", "field"]

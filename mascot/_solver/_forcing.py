@@ -5,10 +5,9 @@ that forcing."""
 from __future__ import annotations
 
 import equinox as eqx
-import numpy as np
 from jaxtyping import Array, Float
 
-from ._field import AbstractField
+from ._field import AbstractField, AbstractWrappedField
 
 
 class Forcing(eqx.Module):
@@ -39,7 +38,7 @@ class Forcing(eqx.Module):
         return (c[:, 1] + th * (2 * c[:, 2] + th * 3 * c[:, 3])) / self.h
 
 
-class Forced(AbstractField):
+class Forced(AbstractWrappedField):
     """`inner` with `forcing` added to every agent's input: `s_i` is the neighbour sum inside
     the part plus `forcing.value(t)`, and `df/dt` takes in `df/ds * forcing.rate(t)`.
 
@@ -51,14 +50,6 @@ class Forced(AbstractField):
 
     inner: AbstractField
     forcing: Forcing
-
-    @property
-    def n(self) -> int:
-        return self.inner.n
-
-    @property
-    def layouts(self) -> tuple:
-        return self.inner.layouts
 
     def inputs(self, t, y):
         extra = self.inner.gather(self.forcing.value(t))
@@ -81,29 +72,11 @@ class Forced(AbstractField):
         f_t = tuple(a + b * r[:, None] for a, b, r in zip(f_t, f_s, rate, strict=True))
         return f, u, jac, f_t, f_s
 
-    def neighbour_sum(self, z):
-        return self.inner.neighbour_sum(z)
-
-    def adjacency(self):
-        return self.inner.adjacency()
-
-    def scatter(self, per_group, axis: int = 0):
-        return self.inner.scatter(per_group, axis)
-
-    def gather(self, z):
-        return self.inner.gather(z)
-
     def with_groups(self, groups) -> Forced:
         return Forced(self.inner.with_groups(groups), self.forcing)
 
     def subset(self, idx, links):
         raise NotImplementedError("a part of a network is not divided further")
-
-    def dense_links(self, k: int) -> bool:
-        return self.inner.dense_links(k)
-
-    def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.inner.edges()
 
 
 __all__ = ["Forced", "Forcing"]

@@ -134,22 +134,63 @@ def advance_members(
     member stops where its loop switches to the other kind."""
     kind = check_kind(solver, kind)
     implicit = solver.implicit
-    if problem.has_events:
-        raise ValueError("a field with events runs as a single run (advance), not in a batch")
+    events = problem.has_events
+
+    def member(g, st):
+        field = problem.with_groups(g)
+        return field.given(st.events) if events else field
 
     def one_refresh(g, st):
-        return evaluate(problem.with_groups(g), implicit, st, t_end, jacobian=kind != "explicit")
+        return evaluate(member(g, st), implicit, st, t_end, jacobian=kind != "explicit")
 
     def one_step(g, st):
-        member = problem.with_groups(g)
-        return solver.step(member, solver.init(member), st, t_end, kind)
+        field = member(g, st)
+        if not events:
+            return solver.step(field, solver.init(field), st, t_end, kind)
+        t_stop = jnp.minimum(t_end, problem.next_event(st.events))
+        return landed(solver.step(field, solver.init(field), st, t_stop, kind), t_stop)
 
     def going(st: LoopState):
         go = unfinished(st, t_end) & (st.steps < step_limit)
         return go if kind is None else go & (st.stiff == (kind == "implicit"))
 
+    def one_left(g, st):  # `fire`'s left limit, for one member
+        return evaluate(member(g, st), implicit, st, t_end, jacobian=False)
+
+    def one_jump(g, st):
+        y, ev = problem.with_groups(g).jump(st.t, st.y, st.events)
+        return eqx.tree_at(
+            lambda a: (a.y, a.events, a.fresh, a.f_known, a.jac_age),
+            st,
+            (y, ev, jnp.asarray(False), jnp.asarray(False), jnp.asarray(10**9, jnp.int64)),
+        )
+
+    def fire_members(st: LoopState, go):
+        """`fire` for the members `go` whose step ended at an event."""
+        due = go & (st.t >= jax.vmap(problem.next_event)(st.events) - _slack(st.t))
+
+        def fired(st: LoopState):
+            later = due & (st.h >= 0)
+            old = eqx.tree_at(lambda q: q.saved, st, ())
+            left = _select(later, jax.vmap(one_left)(groups, old), old)
+            filled = fill_members(
+                eqx.tree_at(lambda q: q.saved, left, st.saved),
+                jnp.zeros_like(later),
+                later,
+                strict=True,
+            )
+            left = eqx.tree_at(
+                lambda q: (q.saved_upto, q.t_out), left, (filled.saved_upto, filled.t_out)
+            )
+            new = _select(due, jax.vmap(one_jump)(groups, left), left)
+            return eqx.tree_at(lambda q: q.saved, new, filled.saved)
+
+        return jax.lax.cond(jnp.any(due), fired, lambda q: q, st)
+
     def body(st: LoopState):
         go = going(st)
+        if events:
+            st = fire_members(st, go)
         first = st.h < 0
         old = eqx.tree_at(lambda q: q.saved, st, ())
         core = jax.vmap(one_refresh)(groups, old)
@@ -157,8 +198,7 @@ def advance_members(
         core = eqx.tree_at(
             lambda q: (q.saved_upto, q.t_out), core, (filled.saved_upto, filled.t_out)
         )
-        new = jax.vmap(one_step)(groups, core)
-        new = jax.tree.map(lambda a, b: jnp.where(_members(go, a), a, b), new, old)
+        new = _select(go, jax.vmap(one_step)(groups, core), old)
         return eqx.tree_at(lambda q: q.saved, new, filled.saved)
 
     return jax.lax.while_loop(lambda st: jnp.any(going(st)), body, state)
@@ -167,6 +207,11 @@ def advance_members(
 def _members(go, leaf):
     """`go` (one flag per member) shaped to broadcast against `leaf`."""
     return go.reshape(go.shape + (1,) * (leaf.ndim - 1))
+
+
+def _select(go, a, b):
+    """`a` for the members `go`, `b` for the others (every leaf with a member axis)."""
+    return jax.tree.map(lambda x, y: jnp.where(_members(go, x), x, y), a, b)
 
 
 __all__ = ["KINDS", "advance", "advance_members", "check_kind", "compiled_advance"]

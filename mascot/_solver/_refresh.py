@@ -173,13 +173,13 @@ def refresh(problem, solver, st: LoopState, t_end, *, jacobian: bool = True) -> 
     return fill(evaluate(problem, solver, st, t_end, jacobian=jacobian), st.h < 0)
 
 
-def fill_members(st: LoopState, first, go) -> LoopState:
-    """`fill` for a batch of members (every leaf with a leading member axis), for the
-    members `go` only. One member's output a time, written by a scatter into the batch's
-    output buffer: inside a vectorised member loop the buffer would be copied (selected) for
-    every member at every iteration."""
+def fill_members(st: LoopState, first, go, strict: bool = False) -> LoopState:
+    """`fill` for a batch of members (every leaf with a leading member axis), for the members
+    `go` only (`strict` as for `fill`). One member's output a time, written by a scatter into
+    the batch's output buffer: inside a vectorised member loop the buffer would be copied
+    (selected) for every member at every iteration."""
     members = jnp.arange(go.shape[0])
-    due = jax.vmap(pending)
+    due = jax.vmap(lambda q, upto: pending(q, upto, strict))
 
     def body(carry):
         upto, saved = carry

@@ -17,6 +17,7 @@ HEAT = (
     ("complete", "success rate"),
     ("final_spread", "median final spread"),
     ("peak_abs_u_max", "median peak |u|"),
+    ("practical_bound", "median practical bound"),
 )
 
 
@@ -48,12 +49,10 @@ def sweep_figures(ds, out: str | Path) -> list[Path]:
     written: list[Path] = []
     if "point" in ds.dims:
         return written
+    heat = [(name, title) for name, title in HEAT if name in ds]
     for a, b in itertools.combinations(axes, 2):
-        fig, panels = plt.subplots(1, len(HEAT), figsize=(4.6 * len(HEAT), 3.8), squeeze=False)
-        for ax, (name, title) in zip(panels[0], HEAT, strict=True):
-            if name not in ds:
-                ax.set_axis_off()
-                continue
+        fig, panels = plt.subplots(1, len(heat), figsize=(4.6 * len(heat), 3.8), squeeze=False)
+        for ax, (name, title) in zip(panels[0], heat, strict=True):
             grid = _reduce(ds, name, (a, b)).transpose(b, a)
             values = grid.values.astype(float)
             scale = name != "complete" and np.nanmin(values, initial=np.inf) > 0

@@ -30,6 +30,10 @@ METRICS = (
     "t_final",
     "gamma_root",
     "settling_band",
+    "practical_bound",
+    "control_energy_total",
+    "saturation_time_max",
+    "time_within_limit_max",
 )
 DEFAULT_METRICS = ("final_spread", "peak_abs_u_max", "settling_time")
 TOP_LEVEL = (
@@ -384,7 +388,6 @@ def _validate(src, axes, grid, points, documents, members) -> None:
     """Resolve every point's document (validation, no simulation); a grid's axis values are
     first checked one at a time so that the message names the value."""
     from .._scenario._load import resolve_scenario
-    from .._scenario._members import refuse_ensemble
     from .._scenario._overrides import apply_overrides
 
     if grid:
@@ -400,7 +403,6 @@ def _validate(src, axes, grid, points, documents, members) -> None:
         if key in seen:
             continue
         seen.add(key)
-        refuse_ensemble(doc, source=f"{src}: point ({_describe(point)})")
         resolve_scenario(doc, source=f"{src}: point ({_describe(point)})")
     if members is not None:
         init = documents[0].get("initial", {})

@@ -25,6 +25,14 @@ def draw_members(document: dict[str, Any], scenario, *, seed: int, point: int, m
     return draw_initial_values(document, scenario, rngs, source=f"point {point}")
 
 
+def member_seed(seed: int, point: int, member: int) -> int:
+    """The seed of the random draws during the run of member `member` (1-based) of point
+    `point` (its channel and measurement noise)."""
+    import numpy as np
+
+    return int(np.random.default_rng([seed, point, member, 1]).integers(2**63))
+
+
 def _value(x) -> float | None:
     if x is None:
         return None
@@ -75,8 +83,11 @@ def run_task(
             entry["failed"] = f"{type(err).__name__}: {err}"
             continue
         scenarios.append(scenario)
-        for x0, xi0 in zip(x0s, xi0s, strict=True):
-            runs.append((len(out) - 1, scenario, x0, xi0))
+        for b, (x0, xi0) in enumerate(zip(x0s, xi0s, strict=True)):
+            # the random draws of the channel and the measurements: the point's scenario's
+            # own seed for a point without members (as `mascot run` of it), else one per member
+            draws = (scenario.seed or 0) if members is None else member_seed(seed, p, b + 1)
+            runs.append((len(out) - 1, scenario, x0, xi0, draws))
     if runs:
         first = runs[0][1]
         # the points of a task differ at most in their initial values: one network, one
@@ -103,12 +114,16 @@ def _run_batch(batch, out, metrics) -> None:
             xi0=np.stack([r[3] for r in batch]),
             ts=first.ts,
             solver=first.solver,
+            control=first.control,
+            channel=first.channel,
+            actuator=first.actuator,
+            seed=[r[4] for r in batch],
         )
     except Exception as err:
         for slot in {r[0] for r in batch}:
             out[slot]["failed"] = f"{type(err).__name__}: {err}"
         return
-    for (slot, _, _, _), run in zip(batch, result.members, strict=True):
+    for (slot, *_), run in zip(batch, result.members, strict=True):
         entry = out[slot]
         entry.setdefault("complete", []).append(bool(run.complete))
         entry.setdefault("message", []).append(run.message if not run.complete else "")
