@@ -360,7 +360,8 @@ def steady_window(t: np.ndarray, fraction: float = _STEADY_FRACTION) -> np.ndarr
 def plot_controls(ds: xr.Dataset) -> Figure:
     """The control `u_i` of every agent against time on a linear axis, with the peak `|u_i|`
     over every solver step (`peak_abs_u`) annotated, and a second panel with the last third of
-    the horizon on its own scale (the steady state).
+    the horizon on its own scale (the steady state). A run with an actuator or a sampled
+    controller also shows the commanded input `u_c`, dashed.
 
     **Arguments:**
 
@@ -384,6 +385,7 @@ def plot_controls(ds: xr.Dataset) -> Figure:
             "$|u_i|$",
             "peak_abs_u",
         )
+    _commanded(top, ds)
     top.set_ylabel(label)
     top.set_xlabel(_TIME_LABEL)
     top.set_title(_title(ds, name if not name.startswith("$") else "control input of every agent"))
@@ -391,6 +393,7 @@ def plot_controls(ds: xr.Dataset) -> Figure:
     window = steady_window(t)
     late = ds.isel(time=np.flatnonzero(window))
     _agent_lines(bottom, late, late["u"])
+    _commanded(bottom, late)
     if window.any() and t[window][0] < t[-1]:  # a window of one time has no width
         bottom.set_xlim(float(t[window][0]), float(t[-1]))
     bottom.set_ylabel(label)
@@ -398,6 +401,41 @@ def plot_controls(ds: xr.Dataset) -> Figure:
     bottom.set_title("steady state: the last third of the horizon", fontsize="medium")
     _agent_legend(fig, top, ds.sizes["agent"])
     return fig
+
+
+def _commanded(ax: Axes, part: xr.Dataset) -> None:
+    """The commanded input `u_c` (a run with an actuator or a sampled controller) dashed in
+    each agent's colour, on the scale of the applied input: a command beyond it is written,
+    not drawn."""
+    if "u_c" not in part:
+        return
+    (low, high), span = ax.get_ylim(), ax.get_xlim()
+    lines = [line for line in ax.get_lines() if line.get_label().startswith("agent ")]
+    data = part["u_c"].transpose("time", "agent").values
+    t = part["time"].values
+    for column, line in enumerate(lines[: data.shape[1]]):
+        ax.plot(
+            t,
+            data[:, column],
+            linestyle="--",
+            color=line.get_color(),
+            linewidth=0.8 * line.get_linewidth(),
+            label="_commanded",
+        )
+    ax.plot([], [], linestyle="--", color="0.4", label="commanded $u_{c,i}$ (dashed)")
+    ax.set_ylim(low, high)
+    ax.set_xlim(*span)
+    peak = _grid_max(data)
+    if peak > max(abs(low), abs(high)) * (1 + 1e-3):
+        ax.text(
+            0.01,
+            0.03,
+            f"commanded beyond this scale: max $|u_{{c,i}}|$ {peak:.3g}",
+            transform=ax.transAxes,
+            fontsize="x-small",
+            va="bottom",
+            bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.9},
+        )
 
 
 def plot_nussbaum(ds: xr.Dataset) -> Figure:

@@ -314,3 +314,17 @@ def test_a_sweep_point_runs_under_its_tables():
     sc = mascot.scenario_from_dict(doc)
     run = sc.simulate()
     assert point["final_spread"] == [pytest.approx(mascot.metrics(run).final_spread, rel=1e-12)]
+
+
+def test_the_controls_figure_shows_the_command_dashed(star):
+    r = _run(star, 0.5, solver=None, actuator=mascot.Actuator(limit=1.5))
+    ds = r.to_xarray()
+    fig = mascot.plot_controls(ds)
+    top = fig.axes[0]
+    dashed = [line for line in top.get_lines() if line.get_label() == "_commanded"]
+    assert len(dashed) == star.network.n
+    np.testing.assert_array_equal(dashed[0].get_ydata(), ds["u_c"].sel(agent=1).values)
+    # on the applied input's scale: the axes are those of the figure without the command
+    plain = mascot.plot_controls(ds.drop_vars("u_c"))
+    assert top.get_ylim() == plain.axes[0].get_ylim()
+    assert float(np.max(np.abs(ds["u_c"].values))) > max(abs(v) for v in top.get_ylim())
