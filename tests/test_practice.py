@@ -328,3 +328,15 @@ def test_the_controls_figure_shows_the_command_dashed(star):
     plain = mascot.plot_controls(ds.drop_vars("u_c"))
     assert top.get_ylim() == plain.axes[0].get_ylim()
     assert float(np.max(np.abs(ds["u_c"].values))) > max(abs(v) for v in top.get_ylim())
+
+
+def test_the_ode_state_count_includes_the_held_values():
+    from mascot._scenario._output_table import ode_states
+
+    sc = mascot.load_scenario("scenarios/example2_network.toml")
+    _, _, closed, y0 = initial_values(sc.network, sc.x0, xi0=sc.xi0)
+    field = PracticalLoop(sc.network, closed, control=sc.control, channel=sc.channel)
+    states = field.initial_state(tuple(np.asarray(a) for a in y0))
+    dims = np.array([a.dim for a in sc.network.agents])
+    counted = ode_states(sc.network.m, dims, sc.network.design, sc.control, sc.channel, None)
+    assert counted == sum(a.size for a in states) == 5 * (11 + 4)

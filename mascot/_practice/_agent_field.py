@@ -33,6 +33,21 @@ class Flags(eqx.Module):
     lossy: bool = eqx.field(static=True, default=False)
     channel_noise: bool = eqx.field(static=True, default=False)
 
+    @classmethod
+    def of(cls, control, channel, actuator) -> Flags:
+        """The flags of a run with these options (each None when absent)."""
+        return cls(
+            sampled=control is not None,
+            euler=control is not None and control.discretisation == "euler",
+            received=channel is not None,
+            actuated=actuator is not None,
+            servo=actuator is not None and actuator.servo,
+            measurement_noise=control is not None and control.noise > 0,
+            quantised=channel is not None and channel.quantum > 0,
+            lossy=channel is not None and channel.loss > 0,
+            channel_noise=channel is not None and channel.noise > 0,
+        )
+
     @property
     def held_input(self) -> bool:
         """Whether the controller's input `s_i` is a held value (sampled or received)."""

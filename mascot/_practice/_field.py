@@ -67,17 +67,7 @@ class PracticalLoop(AbstractWrappedField):
                     f"{name} must be a mascot.{cls.__name__} or None, got {type(value).__name__}"
                 )
         self.inner = inner
-        self.flags = Flags(
-            sampled=control is not None,
-            euler=control is not None and control.discretisation == "euler",
-            received=channel is not None,
-            actuated=actuator is not None,
-            servo=actuator is not None and actuator.servo,
-            measurement_noise=control is not None and control.noise > 0,
-            quantised=channel is not None and channel.quantum > 0,
-            lossy=channel is not None and channel.loss > 0,
-            channel_noise=channel is not None and channel.noise > 0,
-        )
+        self.flags = Flags.of(control, channel, actuator)
         self.num = Numbers.of(control, channel, actuator)
         self.t0 = float(t0)
         topo = network.topology

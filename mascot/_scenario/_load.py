@@ -138,7 +138,9 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
     spec["initial"]["x0"] = x0.tolist()
     spec["initial"]["xi0"] = xi0.tolist()
 
-    states = ode_states(m, dims, design)
+    solver = _solver(ctx, data)
+    practice = read_practice(ctx, data, t1, topology, limits, solver)
+    states = ode_states(m, dims, design, practice.control, practice.channel, practice.actuator)
     ts, spec["output"] = read_output(
         ctx,
         data,
@@ -149,8 +151,6 @@ def _resolve(ctx: _Ctx, data: Mapping[str, Any]) -> ResolvedScenario:
         max_points=limits.max_output_times,
         max_bytes=limits.max_output_gib * 1024**3,
     )
-    solver = _solver(ctx, data)
-    practice = read_practice(ctx, data, t1, topology, limits, solver)
     check_work(ctx, states, t1, solver.max_steps, limits)
     spec["name"] = name
     spec["solver"] = solver.to_dict()

@@ -57,7 +57,9 @@ def scenario_members(
         )
     m = scenario.network.m
     dims = np.asarray([agent.dim for agent in scenario.network.agents])
-    states = ode_states(m, dims, scenario.network.design)
+    states = ode_states(
+        m, dims, scenario.network.design, scenario.control, scenario.channel, scenario.actuator
+    )
     limits = read_limits(ctx, data)
     check_work(ctx, states, scenario.t1, scenario.solver.max_steps, limits, members=members)
     x0s, xi0s = draw_initial_values(

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from .._errors import MascotError
+from .._practice._agent_field import Flags, HeldColumns
 from .._simulate import output_grid
 from ._context import _Ctx, _number, _table, _unknown, _vector
 
@@ -18,11 +19,13 @@ MAX_OUTPUT_POINTS = 1_000_000
 MAX_OUTPUT_BYTES = 2 * 1024**3
 
 
-def ode_states(m: int, dims: np.ndarray, design) -> int:
+def ode_states(m: int, dims: np.ndarray, design, control=None, channel=None, actuator=None) -> int:
     """The number of ODE states of a network of order `m` with `dim(theta_i)` `dims` under
-    `design` (the sum of every agent's `StateLayout.size`)."""
+    `design` and the practical options given: the sum over the agents of their
+    `StateLayout.size` and their held values."""
     p, count = np.unique(dims, return_counts=True)
-    sizes = [design.layout(m, int(q)).size for q in p]
+    flags = Flags.of(control, channel, actuator)
+    sizes = [HeldColumns(design.layout(m, int(q)), flags).size for q in p]
     return int(np.dot(sizes, count))
 
 

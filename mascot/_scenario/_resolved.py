@@ -84,7 +84,7 @@ class ResolvedScenario:
 
     def ode_states(self) -> int:
         """The number of ODE states of the closed loop."""
-        return ode_states(self.m, self.dims, self.design)
+        return ode_states(self.m, self.dims, self.design, self.control, self.channel, self.actuator)
 
     def build(self) -> Scenario:
         """The [`mascot.Scenario`][] (raises ScenarioError if an assumption fails)."""
