@@ -301,10 +301,11 @@ def test_a_sweep_point_runs_under_its_tables():
     """A sweep's task runs its points with their scenario's tables: a point without members
     is the `mascot run` of its scenario."""
     import tomllib
+    from pathlib import Path
 
     from mascot._sweep._task import run_task
 
-    doc = tomllib.loads(open("scenarios/leader_star.toml").read())
+    doc = tomllib.loads(Path("scenarios/leader_star.toml").read_text())
     doc["t1"] = 1.0
     doc["channel"] = {"period": 0.02, "delay": 0.04, "loss": 0.2}
     doc["control"] = {"period": 0.01}
@@ -340,3 +341,34 @@ def test_the_ode_state_count_includes_the_held_values():
     dims = np.array([a.dim for a in sc.network.agents])
     counted = ode_states(sc.network.m, dims, sc.network.design, sc.control, sc.channel, None)
     assert counted == sum(a.size for a in states) == 5 * (11 + 4)
+
+
+@pytest.mark.parametrize("discretisation", ["hold", "euler"])
+def test_anti_windup_stops_the_adaptation_while_the_command_exceeds_the_limit(star, discretisation):
+    """With a sampled controller the command is held, so the condition is constant over each
+    sample: k, zeta and theta_hat do not move over a sample whose command exceeds the limit
+    (`hold`), or do not take the Euler step of a sample whose command exceeds it (`euler`),
+    while the reference generator goes on."""
+    h, limit = 0.02, 1.0
+    ts = np.linspace(0.0, 1.0, 201)  # four output times per sample
+    kw = dict(control=mascot.SampledControl(h, discretisation))
+    r = _run(star, 1.0, ts, actuator=mascot.Actuator(limit=limit, anti_windup=True), **kw)
+    ds = r.to_xarray()
+    k, u_c, xi = ds["k"].values[:, :, 0], ds["u_c"].values, ds["xi"].values[:, :, 0]
+    sample = np.floor(ts / h + 1e-9).astype(int)
+    over = np.abs(u_c) > limit
+    frozen = moved = 0
+    for j in np.unique(sample)[:-1]:
+        rows = np.flatnonzero(sample == j)
+        nxt = np.flatnonzero(sample == j + 1)[0]
+        for i in range(1, star.network.n):  # the followers (the leader's xi is constant)
+            # hold: the command held over [t_j, t_j+1); euler: the step taken at t_j+1
+            if over[rows[0] if discretisation == "hold" else nxt, i]:
+                assert k[nxt, i] == k[rows[0], i], (j, i)  # the adaptation stopped
+                frozen += 1
+                moved += xi[nxt, i] != xi[rows[0], i]
+    assert frozen > 5 and moved == frozen  # the hold is not vacuous; xi goes on
+    plain = _run(star, 1.0, ts, actuator=mascot.Actuator(limit=limit), **kw)
+    assert not np.array_equal(plain.x, r.x)
+    with pytest.raises(mascot.MascotError, match="anti_windup: needs limit"):
+        mascot.Actuator(anti_windup=True)

@@ -166,12 +166,17 @@ CASES = {
     "channel_period_longer_than_t1": ("channel.period", "each agent would send once"),
     "channel_too_many_messages": ("channel.period", "1e+09 sending instants, more than the"),
     "actuator_zero_limit": ("actuator.limit", "must be > 0, got 0.0"),
+    "actuator_anti_windup_without_limit": ("actuator.anti_windup", "needs limit"),
+    "actuator_anti_windup_not_a_boolean": ("actuator.anti_windup", "must be true or false"),
     "actuator_negative_limit": ("actuator.limit", "must be > 0, got -2.0"),
     "actuator_zero_rate": ("actuator.rate", "must be > 0, got 0"),
     "actuator_rate_without_time_constant": ("actuator.rate", "needs time_constant"),
     "actuator_negative_time_constant": ("actuator.time_constant", "must be > 0, got -0.1"),
     "actuator_limit_not_a_number": ("actuator.limit", "must be a number, got string 'big'"),
-    "actuator_unknown_key": ("actuator.anti_windup", "unknown key; allowed here: limit, rate"),
+    "actuator_unknown_key": (
+        "actuator.deadband",
+        "unknown key; allowed here: limit, rate, time_constant, anti_windup",
+    ),
     "actuator_empty": ("actuator", "is empty: give limit, rate (with time_constant)"),
     "actuator_multirate": ("solver.method", "is 'multirate', which runs the ideal loop only"),
     # The controller of [design] (the known-gain baseline).

@@ -32,6 +32,7 @@ class Flags(eqx.Module):
     quantised: bool = eqx.field(static=True, default=False)
     lossy: bool = eqx.field(static=True, default=False)
     channel_noise: bool = eqx.field(static=True, default=False)
+    anti_windup: bool = eqx.field(static=True, default=False)
 
     @classmethod
     def of(cls, control, channel, actuator) -> Flags:
@@ -46,6 +47,7 @@ class Flags(eqx.Module):
             quantised=channel is not None and channel.quantum > 0,
             lossy=channel is not None and channel.loss > 0,
             channel_noise=channel is not None and channel.noise > 0,
+            anti_windup=actuator is not None and actuator.anti_windup,
         )
 
     @property
@@ -151,6 +153,13 @@ def laws(sig: ControlSignals):
     return jnp.concatenate([sig.xi_dot, sig.k_dot, sig.zeta_dot, *sig.theta_hat_dot])
 
 
+def hold_adaptation(own, layout, adapt):
+    """The controller's own derivatives `own` (layout order after `x`) with the adaptive
+    laws (`k`, `zeta`, `theta_hat`) stopped where `adapt` is False; the reference
+    generator `xi` goes on."""
+    return own.at[layout.m :].multiply(adapt.astype(own.dtype))
+
+
 def seen(design, layout, flags, agent, const, w, t, s) -> ControlSignals:
     """The controller's signals as it computes them between events: with the sampled state
     and input held (sampled), the received input (channel) or the live input `s`."""
@@ -183,6 +192,8 @@ def practical_rhs(design, flags: Flags, layout, agent_num, const, w, t, s):
     u, rate = actuate(flags, num, u_c, position)
     xdot = agent.dynamics(w[layout.x], u, t)
     own = jnp.zeros(cols.base - layout.m, w.dtype) if sig is None else laws(sig)
+    if flags.anti_windup and sig is not None:
+        own = hold_adaptation(own, layout, jnp.abs(u_c) <= num.limit)
     parts = [xdot, own, jnp.zeros(cols.held, w.dtype)]
     if rate is not None:
         parts.append(jnp.reshape(rate, (1,)))

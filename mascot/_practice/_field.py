@@ -27,6 +27,7 @@ from ._agent_field import (
     Numbers,
     actuate,
     commanded,
+    hold_adaptation,
     laws,
     practical_rhs,
     seen,
@@ -213,7 +214,11 @@ class PracticalLoop(AbstractWrappedField):
             sig = jax.vmap(lambda a, c, w_, fn=fn: fn(a, c, w_, t, 0.0))(g.agents, g.const, w)
             w = w.at[:, cols.u_held].set(sig.u)
             if self.flags.euler:
-                w = w.at[:, lay.m : cols.base].add(num.period * jax.vmap(laws)(sig))
+                own = jax.vmap(laws)(sig)
+                if self.flags.anti_windup:
+                    adapt = jnp.abs(sig.u) <= num.limit
+                    own = jax.vmap(lambda o, a, lay=lay: hold_adaptation(o, lay, a))(own, adapt)
+                w = w.at[:, lay.m : cols.base].add(num.period * own)
             out.append(w)
         return tuple(out)
 

@@ -204,18 +204,22 @@ class Actuator(eqx.Module):
     the applied input `u`, with `|u| <= limit` and, for a servo, `|du/dt| <= rate`. Without
     `time_constant`, `u = clip(u_c, -limit, limit)`. With it, a first-order servo (the rudder
     servo of Fossen's handbook): `u' = clip((clip(u_c, -limit, limit) - u) / T, -rate, rate)`,
-    `u(t0) = 0`. The controller is not told (no anti-windup).
+    `u(t0) = 0`. The controller is not told, unless `anti_windup`: then its adaptive laws
+    (`k`, `zeta`, `theta_hat`; not the reference generator) stop while `|u_c| > limit`
+    (conditional integration).
 
     **Arguments:**
 
     - `limit`: the magnitude limit (`inf`: none).
     - `rate`: the rate limit of the servo (`inf`: none); needs `time_constant`.
     - `time_constant`: the servo's time constant `T` (None: no servo).
+    - `anti_windup`: stop the adaptation while the command exceeds `limit` (needs `limit`).
     """
 
     limit: float = eqx.field(static=True, default=math.inf)
     rate: float = eqx.field(static=True, default=math.inf)
     time_constant: float | None = eqx.field(static=True, default=None)
+    anti_windup: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if self.limit != math.inf:
@@ -230,6 +234,13 @@ class Actuator(eqx.Module):
                 )
         if self.time_constant is not None:
             _positive(self.time_constant, "time_constant", _fail)
+        if not isinstance(self.anti_windup, bool):
+            _fail("anti_windup", f"must be true or false, got {self.anti_windup!r}")
+        if self.anti_windup and self.limit == math.inf:
+            _fail(
+                "anti_windup",
+                "needs limit: the adaptation stops while |u_c| > limit; give the limit",
+            )
 
     @property
     def servo(self) -> bool:
@@ -238,12 +249,25 @@ class Actuator(eqx.Module):
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], path: str = "actuator") -> Actuator:
-        """The `[actuator]` table: `limit`, `rate`, `time_constant` (at least one)."""
+        """The `[actuator]` table: `limit`, `rate`, `time_constant` (at least one) and
+        `anti_windup`."""
         keys = ("limit", "rate", "time_constant")
-        check_keys(data, keys, path, _fail)
+        check_keys(data, (*keys, "anti_windup"), path, _fail)
         if not any(k in data for k in keys):
             _fail(path, "is empty: give limit, rate (with time_constant) or time_constant")
-        vals = {k: _positive(data[k], join(path, k), _fail) for k in keys if k in data}
+        vals: dict[str, Any] = {
+            k: _positive(data[k], join(path, k), _fail) for k in keys if k in data
+        }
+        if "anti_windup" in data:
+            flag = data["anti_windup"]
+            if not isinstance(flag, bool):
+                _fail(join(path, "anti_windup"), f"must be true or false, got {flag!r}")
+            if flag and "limit" not in vals:
+                _fail(
+                    join(path, "anti_windup"),
+                    "needs limit: the adaptation stops while |u_c| > limit; give the limit",
+                )
+            vals["anti_windup"] = flag
         if "rate" in vals and "time_constant" not in vals:
             _fail(
                 join(path, "rate"),
@@ -260,4 +284,6 @@ class Actuator(eqx.Module):
             out["rate"] = self.rate
         if self.time_constant is not None:
             out["time_constant"] = self.time_constant
+        if self.anti_windup:
+            out["anti_windup"] = True
         return out

@@ -195,14 +195,19 @@ def _channel_text(channel: Channel, t1: float, topology: Topology) -> str:
 def _actuator_text(actuator: Actuator) -> str:
     limit = actuator.limit != math.inf
     target = f"clip(u_c, -{_num(actuator.limit)}, {_num(actuator.limit)})" if limit else "u_c"
+    windup = (
+        "anti-windup: the adaptation stops while |u_c| > limit"
+        if actuator.anti_windup
+        else "no anti-windup"
+    )
     if not actuator.servo:
-        return f"u = {target} (no anti-windup)"
+        return f"u = {target} ({windup})"
     T = _num(actuator.time_constant)  # type: ignore[arg-type]
     rate = actuator.rate
     slope = f"({target} - u)/{T}"
     if rate != math.inf:
         slope = f"clip({slope}, -{_num(rate)}, {_num(rate)})"
-    return f"servo u' = {slope}, u(0) = 0 (no anti-windup)"
+    return f"servo u' = {slope}, u(0) = 0 ({windup})"
 
 
 def practice_lines(practice: Practice, t1: float, topology: Topology) -> list[tuple[str, str]]:
