@@ -8,8 +8,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._cf import describe
 from ._metrics import settling_time
-from ._result import SimulationResult, describe
+from ._result import SimulationResult
 
 if TYPE_CHECKING:  # xarray loads on the first conversion
     import xarray as xr

@@ -15,8 +15,8 @@ if TYPE_CHECKING:  # matplotlib, xarray and networkx load when a figure is drawn
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+from ._cf import paper_title, physics
 from ._errors import MascotError
-from ._result import paper_title, physics
 
 __all__ = [
     "plot_controls",
@@ -414,28 +414,16 @@ def _commanded(ax: Axes, part: xr.Dataset) -> None:
     data = part["u_c"].transpose("time", "agent").values
     t = part["time"].values
     for column, line in enumerate(lines[: data.shape[1]]):
-        ax.plot(
-            t,
-            data[:, column],
-            linestyle="--",
-            color=line.get_color(),
-            linewidth=0.8 * line.get_linewidth(),
-            label="_commanded",
-        )
+        style = {"color": line.get_color(), "linewidth": 0.8 * line.get_linewidth()}
+        ax.plot(t, data[:, column], linestyle="--", label="_commanded", **style)
     ax.plot([], [], linestyle="--", color="0.4", label="commanded $u_{c,i}$ (dashed)")
     ax.set_ylim(low, high)
     ax.set_xlim(*span)
     peak = _grid_max(data)
     if peak > max(abs(low), abs(high)) * (1 + 1e-3):
-        ax.text(
-            0.01,
-            0.03,
-            f"commanded beyond this scale: max $|u_{{c,i}}|$ {peak:.3g}",
-            transform=ax.transAxes,
-            fontsize="x-small",
-            va="bottom",
-            bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.9},
-        )
+        box = {"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.9}
+        text = f"commanded beyond this scale: max $|u_{{c,i}}|$ {peak:.3g}"
+        ax.text(0.01, 0.03, text, transform=ax.transAxes, fontsize="x-small", bbox=box)
 
 
 def plot_nussbaum(ds: xr.Dataset) -> Figure:
