@@ -274,6 +274,8 @@ def test_bad_options_are_refused_in_one_line(star):
         mascot.SampledControl(0.0)
     with pytest.raises(mascot.MascotError, match="loss: must be in \\[0, 1\\)"):
         mascot.Channel(0.01, loss=1.0)
+    with pytest.raises(mascot.MascotError, match="period: missing: delays, losses"):
+        mascot.Channel(delay=0.02)
     with pytest.raises(mascot.MascotError, match="rate: needs time_constant"):
         mascot.Actuator(rate=1.0)
 

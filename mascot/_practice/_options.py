@@ -103,7 +103,7 @@ class Channel(eqx.Module):
 
     def __init__(
         self,
-        period: float,
+        period: float | None = None,
         *,
         delay: float = 0.0,
         edge_delays: Sequence[Sequence[float]] = (),
@@ -111,6 +111,12 @@ class Channel(eqx.Module):
         quantum: float = 0.0,
         noise: float = 0.0,
     ):
+        if period is None:
+            _fail(
+                "period",
+                "missing: delays, losses, noise and quantisation are properties of messages, "
+                "and messages are sent every period seconds; give the sending period",
+            )
         self.period = _positive(period, "period", _fail)
         self.delay = _nonnegative(delay, "delay", _fail)
         edges = []
