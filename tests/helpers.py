@@ -36,7 +36,9 @@ def pack_state(layout: StateLayout, x, xi, k, zeta, theta_hat) -> jnp.ndarray:
     return jnp.asarray(w)
 
 
-def constants(m, c, mu, rho, lam, gamma, is_root) -> AgentConstants:
+def constants(m, c, mu, rho, lam, gamma, is_root, g=None) -> AgentConstants:
+    """One agent's `AgentConstants`, each per-step value broadcast to `m` steps; `g` the true
+    gains (the known-gain baseline only)."""
     f = lambda v: jnp.broadcast_to(jnp.asarray(v, float), (m,))  # noqa: E731
     return AgentConstants(
         c=f(c),
@@ -45,6 +47,7 @@ def constants(m, c, mu, rho, lam, gamma, is_root) -> AgentConstants:
         lam=f(lam),
         gamma=jnp.asarray(float(gamma)),
         is_root=jnp.asarray(float(is_root)),
+        g=None if g is None else f(g),
     )
 
 

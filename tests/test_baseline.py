@@ -13,10 +13,18 @@ import numpy as np
 import oracles
 import pytest
 import sympy as sp
-from helpers import BAD_SCENARIOS, SCENARIOS, pack_state, random_state, run_cli, scenario_document
+from helpers import (
+    BAD_SCENARIOS,
+    SCENARIOS,
+    constants,
+    pack_state,
+    random_state,
+    run_cli,
+    scenario_document,
+)
 
 import mascot
-from mascot._design._backstepping import AgentConstants, control
+from mascot._design._backstepping import control
 from mascot._design._layout import StateLayout
 from mascot._network import ClosedLoop
 from mascot._scenario._load import load_scenario, scenario_from_dict
@@ -30,26 +38,13 @@ def close(a, b, rtol=RTOL):
     np.testing.assert_allclose(a, b, rtol=rtol, atol=rtol * max(1.0, float(np.max(np.abs(b)))))
 
 
-def agent_constants(m, c, mu, rho, lam, gamma, is_root, g=None) -> AgentConstants:
-    f = lambda v: jnp.broadcast_to(jnp.asarray(v, float), (m,))  # noqa: E731
-    return AgentConstants(
-        c=f(c),
-        mu=f(mu),
-        rho=f(rho),
-        lam=f(lam),
-        gamma=jnp.asarray(float(gamma)),
-        is_root=jnp.asarray(float(is_root)),
-        g=None if g is None else f(g),
-    )
-
-
 def baseline_control(design, regressor, st, *, c, mu, rho, lam, gamma, is_root, g):
     """mascot's controller of one agent at one instant (`st` from `random_state`, whose `k` the
     baseline's layout has no room for)."""
     m = regressor.order
     layout = design.layout(m, regressor.dim)
     w = pack_state(layout, st["x"], st["xi"], [], st["zeta"], st["theta_hat"])
-    const = agent_constants(m, c, mu, rho, lam, gamma, is_root, g)
+    const = constants(m, c, mu, rho, lam, gamma, is_root, g)
     return control(
         design, layout, regressor, const, w, jnp.asarray(float(st["t"])), jnp.asarray(st["s"])
     )
@@ -367,10 +362,10 @@ def test_the_paper_controller_is_unchanged(case, seed):
         kw["c"], kw["mu"], kw["rho"], known_gains=design.known_gains, controller="nussbaum"
     )
     assert explicit == design and design.controller == "nussbaum"
-    const = agent_constants(2, lam=[1.0, 2.0], gamma=0.6, is_root=False, **kw)
+    const = constants(2, lam=[1.0, 2.0], gamma=0.6, is_root=False, **kw)
     got = _paper_u(design, reg, st, const)
     # the gains handed to the constants are not read by the paper's controller
-    with_g = agent_constants(2, lam=[1.0, 2.0], gamma=0.6, is_root=False, g=[-3.0, 7.0], **kw)
+    with_g = constants(2, lam=[1.0, 2.0], gamma=0.6, is_root=False, g=[-3.0, 7.0], **kw)
     again = _paper_u(design, reg, st, with_g)
     assert float(again.u) == float(got.u)
     np.testing.assert_array_equal(np.asarray(again.k_dot), np.asarray(got.k_dot))
