@@ -84,9 +84,7 @@ def cmd_ensemble(args) -> int:
             xi0=xi0s,
             ts=scenario.ts,
             solver=scenario.solver,
-            control=scenario.control,
-            channel=scenario.channel,
-            actuator=scenario.actuator,
+            **scenario.conditions,
             seed=args.seed,
             progress=progress,
         )

@@ -44,7 +44,13 @@ class Scenario(eqx.Module):
     @property
     def practical(self) -> bool:
         """Whether the run has a `control`, `channel` or `actuator`."""
-        return any(v is not None for v in (self.control, self.channel, self.actuator))
+        return any(v is not None for v in self.conditions.values())
+
+    @property
+    def conditions(self) -> dict[str, Any]:
+        """`control`, `channel` and `actuator` by name: the keyword arguments of
+        [`mascot.simulate`][] and [`mascot.simulate_ensemble`][] for them."""
+        return {"control": self.control, "channel": self.channel, "actuator": self.actuator}
 
     def simulate(
         self, *, progress: Callable[[float, float], None] | None = None, throw: bool = True
@@ -58,9 +64,7 @@ class Scenario(eqx.Module):
             xi0=self.xi0,
             ts=self.ts,
             solver=self.solver,
-            control=self.control,
-            channel=self.channel,
-            actuator=self.actuator,
+            **self.conditions,
             seed=self.seed or 0,
             progress=progress,
             throw=throw,

@@ -114,9 +114,7 @@ def _run_batch(batch, out, metrics) -> None:
             xi0=np.stack([r[3] for r in batch]),
             ts=first.ts,
             solver=first.solver,
-            control=first.control,
-            channel=first.channel,
-            actuator=first.actuator,
+            **first.conditions,
             seed=[r[4] for r in batch],
         )
     except Exception as err:
