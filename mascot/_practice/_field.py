@@ -109,8 +109,10 @@ class PracticalLoop(AbstractWrappedField):
     def initial_state(self, y0: tuple) -> tuple[np.ndarray, ...]:
         """The ideal initial state per group with the held values appended: the sampled
         state `x(t0)`, the input the agent hears at `t0`, a command and a servo at 0."""
-        s0 = self.inner.gather(self._heard0(y0)) if self.flags.received else None
-        live = self.inner.neighbour_sums(tuple(jnp.asarray(a) for a in y0))
+        if self.flags.received:  # the initial outputs, received
+            s0 = self.inner.gather(self._heard0(y0))
+        elif self.flags.sampled:  # the sample at t0 replaces them
+            s0 = self.inner.neighbour_sums(tuple(jnp.asarray(a) for a in y0))
         out = []
         for k, w in enumerate(y0):
             cols, lay = self.columns(k), self.inner.layouts[k]
@@ -119,7 +121,7 @@ class PracticalLoop(AbstractWrappedField):
             if self.flags.sampled:
                 ext[:, cols.x_held] = w[:, lay.x]
             if self.flags.held_input:
-                ext[:, cols.s_held] = np.asarray(s0[k] if s0 is not None else live[k])
+                ext[:, cols.s_held] = np.asarray(s0[k])
             out.append(ext)
         return tuple(out)
 
@@ -155,12 +157,18 @@ class PracticalLoop(AbstractWrappedField):
     def _arrivals(self, ev: Events):
         return self.t0 + self.delays + ev.arrive * self.num.channel_period
 
+    def _sending(self, ev: Events):
+        return self.t0 + ev.send * self.num.channel_period
+
+    def _sampling(self, ev: Events):
+        return self.t0 + ev.sample * self.num.period
+
     def next_event(self, ev: Events):
         times = []
         if self.flags.sampled:
-            times.append(self.t0 + ev.sample * self.num.period)
+            times.append(self._sampling(ev))
         if self.flags.received:
-            times.append(self.t0 + ev.send * self.num.channel_period)
+            times.append(self._sending(ev))
             if self.delays.shape[0]:
                 times.append(jnp.min(self._arrivals(ev)))
         return functools.reduce(jnp.minimum, times)
@@ -168,7 +176,7 @@ class PracticalLoop(AbstractWrappedField):
     def jump(self, t, y, ev: Events):
         slack = EVENT_TOLERANCE * jnp.maximum(1.0, jnp.abs(t))
         if self.flags.received:
-            due = self.t0 + ev.send * self.num.channel_period <= t + slack
+            due = self._sending(ev) <= t + slack
             ev = send(self.flags, self.num, ev, self.inner.outputs(y), due)
             arriving = (self._arrivals(ev) <= t + slack) & (ev.arrive < ev.send)
             ev = arrive(
@@ -188,7 +196,7 @@ class PracticalLoop(AbstractWrappedField):
                     for k, (w, h) in enumerate(zip(y, heard, strict=True))
                 )
         if self.flags.sampled:
-            due = self.t0 + ev.sample * self.num.period <= t + slack
+            due = self._sampling(ev) <= t + slack
             sampled = self._sample(t, y, ev)
             y = tuple(jnp.where(due, a, b) for a, b in zip(sampled, y, strict=True))
             ev = eqx.tree_at(lambda e: e.sample, ev, ev.sample + due)

@@ -71,8 +71,7 @@ def advance(
         st = fire(problem, implicit, st, t_end)
         field = problem.given(st.events)
         st = refresh(field, implicit, st, t_end, jacobian=kind != "explicit")
-        t_stop = jnp.minimum(t_end, problem.next_event(st.events))
-        return landed(solver.step(field, consts, st, t_stop, kind), t_stop)
+        return step_to_event(solver, field, consts, st, t_end, kind)
 
     return jax.lax.while_loop(cond, body_with_events if problem.has_events else body, state)
 
@@ -83,26 +82,40 @@ def fire(problem, implicit, st: LoopState, t_end) -> LoopState:
     state before the events (the left limit), then `jump` changes the state and the discrete
     state, and the point is due again (the output at `t` and the steps after it see the
     state after the events)."""
-    due = (st.status == RUNNING) & (st.t >= problem.next_event(st.events) - _slack(st.t))
+    due = (st.status == RUNNING) & at_event(problem, st)
 
     def before(q: LoopState) -> LoopState:
         q = evaluate(problem.given(q.events), implicit, q, t_end, jacobian=False)
         return fill(q, False, strict=True)
 
     def go(q: LoopState) -> LoopState:
-        q = jax.lax.cond(q.h < 0, lambda a: a, before, q)
-        y, events = problem.jump(q.t, q.y, q.events)
-        return eqx.tree_at(
-            lambda a: (a.y, a.events, a.fresh, a.f_known, a.jac_age),
-            q,
-            (y, events, jnp.asarray(False), jnp.asarray(False), jnp.asarray(10**9, jnp.int64)),
-        )
+        return jumped(problem, jax.lax.cond(q.h < 0, lambda a: a, before, q))
 
     return jax.lax.cond(due, go, lambda q: q, st)
 
 
-def _slack(t):
-    return EVENT_TOLERANCE * jnp.maximum(1.0, jnp.abs(t))
+def at_event(problem, st: LoopState):
+    """Whether `st.t` has reached the next event of `problem` (within `EVENT_TOLERANCE`)."""
+    slack = EVENT_TOLERANCE * jnp.maximum(1.0, jnp.abs(st.t))
+    return st.t >= problem.next_event(st.events) - slack
+
+
+def jumped(problem, st: LoopState) -> LoopState:
+    """The state after `problem.jump` at `st.t`, its point due again (the field, the
+    controls and the Jacobian blocks evaluated anew)."""
+    y, events = problem.jump(st.t, st.y, st.events)
+    return eqx.tree_at(
+        lambda a: (a.y, a.events, a.fresh, a.f_known, a.jac_age),
+        st,
+        (y, events, jnp.asarray(False), jnp.asarray(False), jnp.asarray(10**9, jnp.int64)),
+    )
+
+
+def step_to_event(solver, field, consts, st: LoopState, t_end, kind) -> LoopState:
+    """One step attempt of `solver` towards `t_end` that does not cross the next event of
+    `field`, and ends on it exactly when it reaches it (`landed`)."""
+    t_stop = jnp.minimum(t_end, field.next_event(st.events))
+    return landed(solver.step(field, consts, st, t_stop, kind), t_stop)
 
 
 def landed(st: LoopState, t_stop) -> LoopState:
@@ -147,8 +160,7 @@ def advance_members(
         field = member(g, st)
         if not events:
             return solver.step(field, solver.init(field), st, t_end, kind)
-        t_stop = jnp.minimum(t_end, problem.next_event(st.events))
-        return landed(solver.step(field, solver.init(field), st, t_stop, kind), t_stop)
+        return step_to_event(solver, field, solver.init(field), st, t_end, kind)
 
     def going(st: LoopState):
         go = unfinished(st, t_end) & (st.steps < step_limit)
@@ -158,16 +170,11 @@ def advance_members(
         return evaluate(member(g, st), implicit, st, t_end, jacobian=False)
 
     def one_jump(g, st):
-        y, ev = problem.with_groups(g).jump(st.t, st.y, st.events)
-        return eqx.tree_at(
-            lambda a: (a.y, a.events, a.fresh, a.f_known, a.jac_age),
-            st,
-            (y, ev, jnp.asarray(False), jnp.asarray(False), jnp.asarray(10**9, jnp.int64)),
-        )
+        return jumped(problem.with_groups(g), st)
 
     def fire_members(st: LoopState, go):
         """`fire` for the members `go` whose step ended at an event."""
-        due = go & (st.t >= jax.vmap(problem.next_event)(st.events) - _slack(st.t))
+        due = go & jax.vmap(lambda q: at_event(problem, q))(st)
 
         def fired(st: LoopState):
             later = due & (st.h >= 0)
